@@ -1,0 +1,81 @@
+cmake_minimum_required(VERSION 3.25)
+project(symflow VERSION 0.1.0 LANGUAGES C CXX)
+
+# ---- Options ---------------------------------------------------------------
+option(SYMFLOW_NATIVE "Compile with -march=native (turn off for portable binaries)" ON)
+option(SYMFLOW_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(SYMFLOW_BUILD_BENCH "Build the benchmarks under bench/" ON)
+option(SYMFLOW_BUILD_SIMS "Build the simulated tasks (needs MuJoCo and Box2D)" ON)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+# -O3 for Release; never -ffast-math (it breaks NaN checks and GELU gradients).
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+add_compile_options(-Wall -Wextra)
+if(SYMFLOW_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+include(GNUInstallDirs)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+
+# ---- Dependencies (all from Debian 12 packages; scripts/install_deps.sh) ----
+find_package(OpenMP REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+include(SymflowHelpers)
+include(SymflowDeps)   # oneDNN, SuiteSparse/SPQR, MuJoCo, Box2D, cairo, giflib: imported targets
+
+# ---- Libraries, one per folder ----------------------------------------------
+foreach(dir autodiff nn equivariance flowmatch sims experiments)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
+
+if(SYMFLOW_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()
+if(SYMFLOW_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()
+
+# ---- Install + exported CMake package: find_package(symflow) ---------------
+include(CMakePackageConfigHelpers)
+get_property(SYMFLOW_EXPORTED_TARGETS GLOBAL PROPERTY SYMFLOW_EXPORTED_TARGETS)
+if(SYMFLOW_EXPORTED_TARGETS)
+  install(TARGETS ${SYMFLOW_EXPORTED_TARGETS} EXPORT symflowTargets
+          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+          LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+          RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+          INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT symflowTargets NAMESPACE symflow::
+          DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/symflow)
+endif()
+foreach(dir autodiff nn equivariance flowmatch sims)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
+    install(DIRECTORY ${dir}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/symflow/${dir}
+            FILES_MATCHING PATTERN "*.h")
+  endif()
+endforeach()
+install(FILES cmake/SymflowDeps.cmake DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/symflow)
+configure_package_config_file(cmake/symflowConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/symflowConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/symflow)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/symflowConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/symflowConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/symflowConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/symflow)

@@ -1,0 +1,32 @@
+# Thin wrapper over CMake. `make demo` and `make test` install what is missing, configure, build.
+BUILD ?= build
+JOBS ?= $(shell nproc)
+CMAKE_FLAGS ?=
+BUDGET ?= quick
+OUT ?= results/table1-$(BUDGET)
+
+.PHONY: deps configure build test demo bench clean format
+
+deps:
+	bash scripts/install_deps.sh
+
+configure: deps
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS)
+
+build: configure
+	cmake --build $(BUILD) -j $(JOBS)
+
+test: build
+	cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --timeout 900
+
+demo: build
+	$(BUILD)/experiments/symflow reproduce table1 --budget $(BUDGET) --out $(OUT)
+
+bench: build
+	$(BUILD)/bench/fm_workloads
+
+format:
+	find autodiff nn equivariance flowmatch sims experiments bench tests -name '*.h' -o -name '*.cc' | xargs clang-format -i
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,29 @@
+# Helpers used by every folder's CMakeLists.txt.
+
+# symflow_library(<name> SOURCES ... [PUBLIC deps...] [PRIVATE deps...])
+# A library target symflow::<name>, headers included as "<folder>/<file>.h" from the project root,
+# registered for installation and the exported CMake package.
+function(symflow_library name)
+  cmake_parse_arguments(A "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  add_library(${name} ${A_SOURCES})
+  add_library(symflow::${name} ALIAS ${name})
+  target_include_directories(${name} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/symflow>)
+  target_link_libraries(${name} PUBLIC ${A_PUBLIC} PRIVATE ${A_PRIVATE})
+  set_property(GLOBAL APPEND PROPERTY SYMFLOW_EXPORTED_TARGETS ${name})
+endfunction()
+
+# symflow_test(<name> SOURCES ... LIBS ... [TIMEOUT seconds] [LABELS ...])
+# A GoogleTest executable whose tests CTest discovers one by one.
+function(symflow_test name)
+  cmake_parse_arguments(A "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  if(NOT A_TIMEOUT)
+    set(A_TIMEOUT 300)
+  endif()
+  add_executable(${name} ${A_SOURCES})
+  target_link_libraries(${name} PRIVATE ${A_LIBS} GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+    PROPERTIES TIMEOUT ${A_TIMEOUT} LABELS "${A_LABELS}")
+endfunction()
