@@ -1,0 +1,17 @@
+# experiments: the source-level C++ experiments (one file per table or figure) and the `symflow`
+# command-line program, whose sub-commands live in cli/cmd_*.cc.
+file(GLOB SYMFLOW_EXPERIMENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+file(GLOB SYMFLOW_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cc)
+set(_libs "")
+foreach(lib autodiff nn equivariance flowmatch sims)
+  if(TARGET ${lib})
+    list(APPEND _libs ${lib})
+  endif()
+endforeach()
+if(SYMFLOW_EXPERIMENT_SOURCES)
+  symflow_library(experiments SOURCES ${SYMFLOW_EXPERIMENT_SOURCES} PUBLIC ${_libs} nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+  set(_libs experiments)
+endif()
+add_executable(symflow ${SYMFLOW_CLI_SOURCES})
+target_link_libraries(symflow PRIVATE ${_libs} nlohmann_json::nlohmann_json)
+set_property(GLOBAL APPEND PROPERTY SYMFLOW_EXPORTED_TARGETS symflow)
