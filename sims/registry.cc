@@ -16,7 +16,7 @@ std::vector<std::string> task_names() {
   return {"pusht", "reach", "box_lift", "cabinet_open", "can_in_bowl"};
 }
 
-std::unique_ptr<Env> make_env(const std::string& task, const std::string& variant) {
+std::unique_ptr<Env> make_env(const std::string& task, [[maybe_unused]] const std::string& variant) {
 #ifdef SYMFLOW_HAVE_PUSHT
   if (task == "pusht") return make_pusht_env(variant);
 #endif

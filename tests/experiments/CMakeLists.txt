@@ -1,0 +1,1 @@
+symflow_test(experiments_report_test SOURCES report_test.cc LIBS experiments TIMEOUT 60)
