@@ -1,0 +1,25 @@
+# flowmatch: datasets, collection, normalisation, windows (need only HDF5 and sims/), and the
+# policy learning core (velocity fields, the four methods, trainer, samplers), which needs the
+# autodiff, nn and equivariance libraries and is added once they exist.
+set(_fm_sources dataset.cc collect.cc normalizer.cc windows.cc toy_env.cc)
+set(_fm_public nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+if(EXISTS ${PROJECT_SOURCE_DIR}/sims/CMakeLists.txt)
+  list(APPEND _fm_public sims)
+endif()
+set(SYMFLOW_FM_HAVE_LEARNING OFF)
+if(TARGET autodiff AND TARGET nn AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/trainer.cc)
+  set(SYMFLOW_FM_HAVE_LEARNING ON)
+  list(APPEND _fm_sources velocity.cc methods.cc sampler.cc trainer.cc policy.cc evaluate.cc
+       config.cc)
+  list(APPEND _fm_public nn autodiff)
+  if(TARGET equivariance)
+    list(APPEND _fm_public equivariance)
+  endif()
+endif()
+set(SYMFLOW_FM_HAVE_LEARNING ${SYMFLOW_FM_HAVE_LEARNING} PARENT_SCOPE)
+symflow_library(flowmatch SOURCES ${_fm_sources} PUBLIC ${_fm_public})
+target_include_directories(flowmatch PUBLIC ${HDF5_C_INCLUDE_DIRS})
+target_link_libraries(flowmatch PUBLIC ${HDF5_C_LIBRARIES})
+if(SYMFLOW_FM_HAVE_LEARNING)
+  target_compile_definitions(flowmatch PUBLIC SYMFLOW_FM_HAVE_LEARNING=1)
+endif()
