@@ -1,0 +1,58 @@
+#include "autodiff/gemm.h"
+
+#include <oneapi/dnnl/dnnl.h>
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+namespace symflow::ad {
+
+template <>
+void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                 const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                 int64_t ldc) {
+  if (M == 0 || N == 0) return;
+  if (K == 0) {
+    // dnnl rejects K = 0; C = beta C.
+    for (int64_t i = 0; i < M; ++i)
+      for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.f ? 0.f : beta * C[i * ldc + j];
+    return;
+  }
+  const dnnl_status_t st = dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A,
+                                      lda, B, ldb, beta, C, ldc);
+  if (st != dnnl_success)
+    throw std::runtime_error("gemm: dnnl_sgemm failed with status " + std::to_string(st) +
+                             " for M=" + std::to_string(M) + " N=" + std::to_string(N) +
+                             " K=" + std::to_string(K));
+}
+
+template <>
+void gemm<double>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, double alpha,
+                  const double* A, int64_t lda, const double* B, int64_t ldb, double beta,
+                  double* C, int64_t ldc) {
+  // op(A)(i, p) and op(B)(p, j) from the row-major storage.
+  auto a = [&](int64_t i, int64_t p) { return trans_a ? A[p * lda + i] : A[i * lda + p]; };
+  auto b = [&](int64_t p, int64_t j) { return trans_b ? B[j * ldb + p] : B[p * ldb + j]; };
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.0 ? 0.0 : beta * C[i * ldc + j];
+  constexpr int64_t kBlock = 64;
+  // Blocks over p keep the summation order per C entry fixed: p ascending.
+  for (int64_t p0 = 0; p0 < K; p0 += kBlock) {
+    const int64_t p1 = std::min(K, p0 + kBlock);
+    for (int64_t i = 0; i < M; ++i) {
+      double* c = C + i * ldc;
+      for (int64_t p = p0; p < p1; ++p) {
+        const double aip = alpha * a(i, p);
+        if (!trans_b) {
+          const double* brow = B + p * ldb;
+          for (int64_t j = 0; j < N; ++j) c[j] += aip * brow[j];
+        } else {
+          for (int64_t j = 0; j < N; ++j) c[j] += aip * b(p, j);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace symflow::ad

@@ -1,0 +1,58 @@
+// Internal: the backward kernels Tape::backward dispatches to, and helpers shared by the op
+// files. Not part of the public API.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "autodiff/tape.h"
+
+namespace symflow::ad::detail {
+
+// Elementwise loops of at least this many elements run on OpenMP threads; smaller ones stay
+// serial (thread start-up costs more than the work).
+constexpr int64_t kParallelElems = 1 << 15;
+// Row loops (norms, softmax) go parallel above this many elements in total.
+constexpr int64_t kParallelRowElems = 1 << 14;
+
+// Node n's input j, or nullptr if unused.
+template <class T>
+inline Node<T>* input(Tape<T>& t, const Node<T>& n, int j) {
+  return n.in[j] >= 0 ? &t.node(n.in[j]) : nullptr;
+}
+// Gradient of input j if it must be accumulated into, else nullptr.
+template <class T>
+inline T* grad_of(Tape<T>& t, const Node<T>& n, int j) {
+  Node<T>* x = input(t, n, j);
+  return (x && x->requires_grad) ? x->grad : nullptr;
+}
+
+[[noreturn]] void fail(const std::string& who, const std::string& what);
+
+#define SYMFLOW_AD_BACKWARD(name) \
+  template <class T>              \
+  void name(Tape<T>& t, const Node<T>& n)
+
+SYMFLOW_AD_BACKWARD(bw_matmul);
+SYMFLOW_AD_BACKWARD(bw_bmm);
+SYMFLOW_AD_BACKWARD(bw_linear);
+SYMFLOW_AD_BACKWARD(bw_binary);     // add, sub, mul, div
+SYMFLOW_AD_BACKWARD(bw_broadcast);  // add_row, mul_row, add_col, mul_col
+SYMFLOW_AD_BACKWARD(bw_repeat);
+SYMFLOW_AD_BACKWARD(bw_unary);   // scale, add_scalar, exp, log, sqrt, square, activation
+SYMFLOW_AD_BACKWARD(bw_reduce);  // sum/mean all and along an axis
+SYMFLOW_AD_BACKWARD(bw_transpose);
+SYMFLOW_AD_BACKWARD(bw_concat);
+SYMFLOW_AD_BACKWARD(bw_slice);
+SYMFLOW_AD_BACKWARD(bw_index_select);
+SYMFLOW_AD_BACKWARD(bw_gather_cols);
+SYMFLOW_AD_BACKWARD(bw_softmax);
+SYMFLOW_AD_BACKWARD(bw_log_softmax);
+SYMFLOW_AD_BACKWARD(bw_rms_norm);
+SYMFLOW_AD_BACKWARD(bw_layer_norm);
+SYMFLOW_AD_BACKWARD(bw_attention);
+SYMFLOW_AD_BACKWARD(bw_mse);
+
+#undef SYMFLOW_AD_BACKWARD
+
+}  // namespace symflow::ad::detail

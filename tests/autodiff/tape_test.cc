@@ -1,0 +1,168 @@
+// Tape mechanics: leaves, requires-grad propagation, param accumulation, seeds, allocation-free
+// re-recording, errors.
+#include "autodiff/tape.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "autodiff/gradcheck.h"
+#include "autodiff/ops.h"
+
+namespace symflow::ad {
+namespace {
+
+TEST(Tape, LinearMseForwardMatchesHandComputation) {
+  Tape<double> t;
+  Param<double> W("W", {2, 3}), b("b", {2});
+  for (int e = 0; e < 6; ++e) W.value[e] = 0.1 * (e + 1);
+  b.value[0] = 0.5;
+  b.value[1] = -0.5;
+  const double x[3] = {1, 2, 3};
+  const double target[2] = {0, 0};
+  Var<double> y = linear(t.input(x, {1, 3}), t.param(W), t.param(b), Act::kNone);
+  // y0 = .1+.4+.9+.5 = 1.9, y1 = .4+1+1.8-.5 = 2.7.
+  EXPECT_NEAR(y.value()[0], 1.9, 1e-12);
+  EXPECT_NEAR(y.value()[1], 2.7, 1e-12);
+  Var<double> loss = mse(y, t.constant(target, {1, 2}));
+  EXPECT_NEAR(t.item(loss), (1.9 * 1.9 + 2.7 * 2.7) / 2, 1e-12);
+  t.backward(loss);
+  // dL/dy = y; dW = y x^T, db = y.
+  EXPECT_NEAR(b.grad[0], 1.9, 1e-12);
+  EXPECT_NEAR(b.grad[1], 2.7, 1e-12);
+  EXPECT_NEAR(W.grad[5], 2.7 * 3, 1e-12);
+}
+
+TEST(Tape, ParamGradientsAccumulateAcrossBackwardCalls) {
+  Tape<double> t;
+  Param<double> w("w", {3});
+  randomize(w, 3);
+  auto step = [&] {
+    t.clear();
+    t.backward(sum(square(t.param(w))));
+  };
+  step();
+  std::vector<double> g1(w.grad.data(), w.grad.data() + 3);
+  step();
+  for (int e = 0; e < 3; ++e) {
+    EXPECT_NEAR(g1[e], 2 * w.value[e], 1e-12);
+    EXPECT_NEAR(w.grad[e], 2 * g1[e], 1e-12);
+  }
+}
+
+TEST(Tape, InputsAndConstantsGetNoGradient) {
+  Tape<float> t;
+  Param<float> w("w", {4});
+  const float x[4] = {1, 2, 3, 4};
+  Var<float> vx = t.input(x, {4});
+  Var<float> vc = t.constant(x, {4});
+  Var<float> y = mul(add(vx, vc), t.param(w));
+  EXPECT_FALSE(t.requires_grad(vx));
+  EXPECT_FALSE(t.requires_grad(vc));
+  EXPECT_TRUE(t.requires_grad(y));
+  EXPECT_EQ(vx.grad(), nullptr);
+  t.backward(sum(y));
+  EXPECT_FLOAT_EQ(w.grad[2], 6.f);
+}
+
+TEST(Tape, ParamLeafPointsAtParamStorage) {
+  Tape<float> t;
+  Param<float> w("w", {2, 2});
+  Var<float> v = t.param(w);
+  EXPECT_EQ(v.value(), w.value.data());
+  EXPECT_EQ(v.grad(), w.grad.data());
+}
+
+TEST(Tape, InputWithRequiresGradReceivesGradient) {
+  Tape<double> t;
+  const double x[3] = {1, -2, 3};
+  Var<double> v = t.input(x, {3}, /*requires_grad=*/true);
+  t.backward(sum(scale(v, 3.0)));
+  for (int e = 0; e < 3; ++e) EXPECT_DOUBLE_EQ(v.grad()[e], 3.0);
+}
+
+TEST(Tape, SeededBackwardOfNonScalarOutput) {
+  Tape<double> t;
+  Param<double> a("a", {2, 2});
+  randomize(a, 5);
+  Var<double> y = scale(t.param(a), 2.0);
+  const double seed[4] = {1, 0, 0, -1};
+  t.backward(y, seed);
+  EXPECT_DOUBLE_EQ(a.grad[0], 2.0);
+  EXPECT_DOUBLE_EQ(a.grad[1], 0.0);
+  EXPECT_DOUBLE_EQ(a.grad[3], -2.0);
+  EXPECT_THROW(t.backward(y), std::invalid_argument);  // not scalar
+}
+
+TEST(Tape, GradModeOffRecordsNoGradients) {
+  Tape<float> t;
+  Param<float> w("w", {3});
+  t.set_grad_enabled(false);
+  Var<float> y = sum(t.param(w));
+  EXPECT_FALSE(t.requires_grad(y));
+  EXPECT_THROW(t.backward(y), std::invalid_argument);
+}
+
+TEST(Tape, ShapeErrorsNameOpAndShapes) {
+  Tape<float> t;
+  Tensor<float> a({2, 3}), b({3, 2});
+  try {
+    add(t.input(a), t.input(b));
+    FAIL() << "expected a throw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("add"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("(2, 3)"), std::string::npos);
+  }
+  EXPECT_THROW(matmul(t.input(a), t.input(a)), std::invalid_argument);
+  Tape<float> other;
+  EXPECT_THROW(add(t.input(a), other.input(a)), std::invalid_argument);
+}
+
+// Records one training step of a small MLP; returns the loss.
+float mlp_step(Tape<float>& t, Param<float>& W1, Param<float>& b1, Param<float>& W2,
+               Param<float>& b2, const Tensor<float>& x, const Tensor<float>& y) {
+  t.clear();
+  Var<float> h = linear(t.input(x), t.param(W1), t.param(b1), Act::kSiLU);
+  Var<float> o = linear(h, t.param(W2), t.param(b2), Act::kNone);
+  Var<float> loss = mse(o, t.constant(y));
+  t.backward(loss);
+  return t.item(loss);
+}
+
+TEST(Tape, ReRecordingTheSameGraphAllocatesNothing) {
+  Param<float> W1("W1", {64, 16}), b1("b1", {64}), W2("W2", {8, 64}), b2("b2", {8});
+  for (Param<float>* p : {&W1, &b1, &W2, &b2}) randomize(p->value, 7, -0.3, 0.3);
+  Tensor<float> x({32, 16}), y({32, 8});
+  randomize(x, 1);
+  randomize(y, 2);
+  // A tiny first arena block forces growth (several blocks) on the first step.
+  Tape<float> t(/*node_capacity=*/4, /*arena_elems=*/256);
+  mlp_step(t, W1, b1, W2, b2, x, y);
+  const TapeStats first = t.stats();
+  EXPECT_GT(first.arena_allocations, 1);
+  mlp_step(t, W1, b1, W2, b2, x, y);  // clear() merged the blocks into one
+  const TapeStats second = t.stats();
+  std::vector<const float*> ptrs;
+  for (int step = 0; step < 3; ++step) {
+    mlp_step(t, W1, b1, W2, b2, x, y);
+    const TapeStats s = t.stats();
+    EXPECT_EQ(s.arena_allocations, second.arena_allocations);
+    EXPECT_EQ(s.arena_capacity, second.arena_capacity);
+    EXPECT_EQ(s.node_capacity, second.node_capacity);
+    EXPECT_EQ(s.list_capacity, second.list_capacity);
+    EXPECT_EQ(s.heap_growths, second.heap_growths);
+    EXPECT_EQ(s.arena_used, second.arena_used);
+    // Every node's value lands at the same address as in the previous step.
+    std::vector<const float*> now;
+    for (int32_t id = 0; id < t.size(); ++id) now.push_back(t.node(id).value);
+    if (step > 0) {
+      EXPECT_EQ(now, ptrs);
+    }
+    ptrs = now;
+  }
+  EXPECT_EQ(second.arena_allocations, first.arena_allocations + 1);
+}
+
+}  // namespace
+}  // namespace symflow::ad
