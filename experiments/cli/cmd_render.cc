@@ -1,0 +1,79 @@
+// `symflow render`: roll out a task's scripted expert and write PREFIX.gif (animated) and
+// PREFIX.png (a strip of evenly spaced frames). Works for every task in the registry; each task
+// draws itself through Env::render.
+#include <cstdio>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "experiments/cli/command.h"
+#include "sims/env.h"
+#include "sims/video.h"
+
+namespace symflow::cli {
+namespace {
+
+struct RenderArgs {
+  std::string task = "pusht";
+  std::string variant;
+  std::string config = "e";
+  uint64_t seed = 0;
+  std::string out;
+  std::string policy;
+  int size = 256;
+  int strip = 8;
+  int columns = 0;
+  double fps = 10.0;
+};
+
+void run_render(const RenderArgs& a) {
+  if (!a.policy.empty())
+    throw std::invalid_argument(
+        "render --policy: rendering a trained policy is not available "
+        "yet; omit --policy to render the scripted expert");
+  if (a.size < 16 || a.size > 2048)
+    throw std::invalid_argument("render --size " + std::to_string(a.size) +
+                                ": expected 16..2048 pixels");
+  const sims::Config cfg = sims::parse_config(a.config);
+  auto env = sims::make_env(a.task, a.variant);
+  env->reset(a.seed, cfg);
+  auto expert = sims::make_expert(*env);
+  expert->reset(*env, a.seed);
+  std::vector<sims::Image> frames;
+  frames.push_back(env->render(a.size, a.size));
+  std::vector<double> action(env->act_dim());
+  sims::StepResult r;
+  do {
+    expert->act(*env, action.data());
+    r = env->step(action.data());
+    frames.push_back(env->render(a.size, a.size));
+  } while (!r.done);
+  sims::write_gif(a.out + ".gif", frames, a.fps);
+  sims::write_png(a.out + ".png", sims::make_strip(frames, a.strip, a.columns));
+  std::printf("%s (%s) config %s seed %llu: %d steps, %s, reward %.3f -> %s.gif, %s.png\n",
+              env->task().c_str(), env->variant().c_str(), sims::config_name(cfg),
+              static_cast<unsigned long long>(a.seed), env->steps(),
+              r.success ? "success" : "no success", r.reward, a.out.c_str(), a.out.c_str());
+}
+
+Register reg("render", [](CLI::App& app) {
+  auto args = std::make_shared<RenderArgs>();
+  auto* cmd = app.add_subcommand("render", "Render an expert episode to PREFIX.gif and PREFIX.png");
+  cmd->add_option("--task", args->task, "Task name (pusht, reach, box_lift, ...)")->required();
+  cmd->add_option("--variant", args->variant, "Task variant (default: the task's default)");
+  cmd->add_option("--config", args->config, "Configuration: e or g_r")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Episode seed")->capture_default_str();
+  cmd->add_option("--out", args->out, "Output prefix: writes PREFIX.gif and PREFIX.png")
+      ->required();
+  cmd->add_option("--policy", args->policy, "Run folder of a trained policy (not available yet)");
+  cmd->add_option("--size", args->size, "Frame width and height in pixels")->capture_default_str();
+  cmd->add_option("--strip", args->strip, "Frames in the PNG strip")->capture_default_str();
+  cmd->add_option("--columns", args->columns, "Strip frames per row (0: one row)")
+      ->capture_default_str();
+  cmd->add_option("--fps", args->fps, "GIF frames per second")->capture_default_str();
+  cmd->callback([args] { run_render(*args); });
+});
+
+}  // namespace
+}  // namespace symflow::cli
