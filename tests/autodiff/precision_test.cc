@@ -1,0 +1,147 @@
+// The float path against the double path: oneDNN sgemm against a double reference, and the
+// float forward of every op family against its double forward.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "autodiff/gemm.h"
+#include "autodiff/gradcheck.h"
+#include "autodiff/ops.h"
+
+namespace symflow::ad {
+namespace {
+
+double max_rel_diff(const float* a, const double* b, int64_t n) {
+  double scale = 1e-3, err = 0;
+  for (int64_t e = 0; e < n; ++e) scale = std::max(scale, std::abs(b[e]));
+  for (int64_t e = 0; e < n; ++e) err = std::max(err, std::abs(double(a[e]) - b[e]));
+  return err / scale;
+}
+
+TEST(Gemm, FloatSgemmMatchesDoubleReferenceForAllTransposes) {
+  const int64_t M = 37, N = 53, K = 129;
+  for (int ta = 0; ta < 2; ++ta)
+    for (int tb = 0; tb < 2; ++tb) {
+      Tensor<double> A(ta ? Shape{K, M} : Shape{M, K}), B(tb ? Shape{N, K} : Shape{K, N}),
+          C({M, N});
+      randomize(A, 1);
+      randomize(B, 2);
+      randomize(C, 3);
+      Tensor<float> Af(A.shape()), Bf(B.shape()), Cf(C.shape());
+      for (int64_t e = 0; e < A.numel(); ++e) Af[e] = float(A[e]);
+      for (int64_t e = 0; e < B.numel(); ++e) Bf[e] = float(B[e]);
+      for (int64_t e = 0; e < C.numel(); ++e) Cf[e] = float(C[e]);
+      // Exact double reference by the definition.
+      std::vector<double> ref(M * N);
+      for (int64_t i = 0; i < M; ++i)
+        for (int64_t j = 0; j < N; ++j) {
+          double s = 0;
+          for (int64_t p = 0; p < K; ++p)
+            s += (ta ? A[p * M + i] : A[i * K + p]) * (tb ? B[j * K + p] : B[p * N + j]);
+          ref[i * N + j] = 0.5 * s + 2.0 * C[i * N + j];
+        }
+      gemm<float>(ta, tb, M, N, K, 0.5f, Af.data(), A.shape()[1], Bf.data(), B.shape()[1], 2.0f,
+                  Cf.data(), N);
+      EXPECT_LT(max_rel_diff(Cf.data(), ref.data(), M * N), 1e-5) << "ta " << ta << " tb " << tb;
+      Tensor<double> Cd = C;
+      gemm<double>(ta, tb, M, N, K, 0.5, A.data(), A.shape()[1], B.data(), B.shape()[1], 2.0,
+                   Cd.data(), N);
+      for (int64_t e = 0; e < M * N; ++e) ASSERT_NEAR(Cd[e], ref[e], 1e-12);
+    }
+}
+
+// Runs the same recording on a float and a double tape from the same double inputs and compares
+// outputs and parameter gradients.
+template <class F>
+void compare(const std::vector<Shape>& shapes, F build, double tol, const char* what) {
+  std::vector<Tensor<double>> vd;
+  for (std::size_t k = 0; k < shapes.size(); ++k) {
+    vd.emplace_back(shapes[k]);
+    randomize(vd.back(), 10 + k);
+  }
+  std::vector<Param<double>> pd;
+  std::vector<Param<float>> pf;
+  for (std::size_t k = 0; k < shapes.size(); ++k) {
+    pd.emplace_back("p", shapes[k]);
+    pf.emplace_back("p", shapes[k]);
+    for (int64_t e = 0; e < shapes[k].numel(); ++e) {
+      pd[k].value[e] = vd[k][e];
+      pf[k].value[e] = float(vd[k][e]);
+    }
+  }
+  Tape<double> td;
+  Tape<float> tf;
+  std::vector<Var<double>> ind;
+  std::vector<Var<float>> inf;
+  for (std::size_t k = 0; k < shapes.size(); ++k) {
+    ind.push_back(td.param(pd[k]));
+    inf.push_back(tf.param(pf[k]));
+  }
+  Var<double> yd = build(td, ind);
+  Var<float> yf = build(tf, inf);
+  ASSERT_EQ(yd.shape(), yf.shape()) << what;
+  EXPECT_LT(max_rel_diff(yf.value(), yd.value(), yd.numel()), tol) << what << " forward";
+  td.backward(sum(square(yd)));
+  tf.backward(sum(square(yf)));
+  for (std::size_t k = 0; k < shapes.size(); ++k)
+    EXPECT_LT(max_rel_diff(pf[k].grad.data(), pd[k].grad.data(), shapes[k].numel()), 20 * tol)
+        << what << " gradient of input " << k;
+}
+
+TEST(Precision, FloatForwardAndBackwardMatchDouble) {
+  constexpr double kTol = 2e-6;
+  compare(
+      {{16, 24}, {32, 24}, {32}},
+      [](auto&, const auto& v) { return linear(v[0], v[1], v[2], Act::kGELU); }, kTol,
+      "linear+gelu");
+  compare(
+      {{16, 24}, {32, 24}, {32}},
+      [](auto&, const auto& v) { return linear(v[0], v[1], v[2], Act::kMish); }, kTol,
+      "linear+mish");
+  compare(
+      {{2, 5, 16}, {16}}, [](auto&, const auto& v) { return rms_norm(v[0], v[1]); }, kTol,
+      "rms_norm");
+  compare(
+      {{2, 5, 16}, {16}, {16}}, [](auto&, const auto& v) { return layer_norm(v[0], v[1], v[2]); },
+      kTol, "layer_norm");
+  compare(
+      {{4, 9}}, [](auto&, const auto& v) { return log_softmax(scale(v[0], 3.0)); }, kTol,
+      "log_softmax");
+  compare(
+      {{2, 7, 16}, {2, 7, 16}, {2, 7, 16}},
+      [](auto&, const auto& v) { return attention(v[0], v[1], v[2], 4); }, kTol, "attention");
+  compare(
+      {{3, 6}, {3, 6}},
+      [](auto&, const auto& v) { return div(exp(v[0]), add_scalar(square(v[1]), 1.0)); }, kTol,
+      "elementwise");
+}
+
+TEST(Determinism, SameInputsGiveBitwiseIdenticalGradients) {
+  auto run = [](std::vector<float>* grads) {
+    Param<float> W1("W1", {96, 40}), b1("b1", {96}), W2("W2", {40, 96});
+    randomize(W1.value, 1, -0.2, 0.2);
+    randomize(b1.value, 2);
+    randomize(W2.value, 3, -0.2, 0.2);
+    Tensor<float> x({64, 40}), g({40});
+    randomize(x, 4);
+    randomize(g, 5);
+    Tape<float> t;
+    Param<float> gp("g", {40});
+    gp.value = g;
+    Var<float> h = linear(t.input(x), t.param(W1), t.param(b1), Act::kSiLU);
+    Var<float> y = rms_norm(linear(h, t.param(W2), Var<float>{}), t.param(gp));
+    t.backward(mean(square(y)));
+    for (Param<float>* p : {&W1, &b1, &W2, &gp})
+      grads->insert(grads->end(), p->grad.data(), p->grad.data() + p->grad.numel());
+  };
+  std::vector<float> a, b;
+  run(&a);
+  run(&b);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(float) * a.size()));
+}
+
+}  // namespace
+}  // namespace symflow::ad
