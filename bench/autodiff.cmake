@@ -1,0 +1,6 @@
+# Benchmarks of autodiff/: forward + backward of the anchor workloads' networks on the bare tape
+# (no optimiser, no batch preparation), to see what the engine itself costs.
+if(TARGET autodiff AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/autodiff_step.cc)
+  add_executable(bench_autodiff_step ${CMAKE_CURRENT_SOURCE_DIR}/autodiff_step.cc)
+  target_link_libraries(bench_autodiff_step PRIVATE autodiff OpenMP::OpenMP_CXX)
+endif()
