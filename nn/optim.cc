@@ -1,5 +1,7 @@
 #include "nn/optim.h"
 
+#include <omp.h>
+
 #include <cmath>
 #include <stdexcept>
 
@@ -10,6 +12,19 @@ namespace {
 // Parameters with at least this many elements are updated by all OpenMP threads (the update is
 // element-wise, so the result does not depend on the thread count).
 constexpr int64_t kParallelNumel = 1 << 15;
+
+// body(i) for i in [0, n), by all OpenMP threads when n is large. The serial case is a plain
+// loop rather than `omp parallel if (false)`: libgomp allocates and frees a one-thread team for
+// every parallel region that runs on one thread, and a training step must not allocate.
+template <class F>
+inline void parallel_for(int64_t n, F&& body) {
+  if (n >= kParallelNumel && omp_get_max_threads() > 1) {
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < n; ++i) body(i);
+  } else {
+    for (int64_t i = 0; i < n; ++i) body(i);
+  }
+}
 
 template <class T>
 void check_params(const ParamList<T>& params, const char* who) {
@@ -64,18 +79,16 @@ void SGD<T>::step() {
     const T* g = p->grad.data();
     const int64_t n = p->value.numel();
     if (momentum_.empty()) {
-#pragma omp parallel for schedule(static) if (n >= kParallelNumel)
-      for (int64_t i = 0; i < n; ++i) w[i] -= lr * (g[i] + wd * w[i]);
+      parallel_for(n, [&](int64_t i) { w[i] -= lr * (g[i] + wd * w[i]); });
       continue;
     }
     T* b = momentum_[k].data();
-#pragma omp parallel for schedule(static) if (n >= kParallelNumel)
-    for (int64_t i = 0; i < n; ++i) {
+    parallel_for(n, [&](int64_t i) {
       const T gi = g[i] + wd * w[i];
       const T bi = first ? gi : mu * b[i] + damp * gi;
       b[i] = bi;
       w[i] -= lr * (nesterov ? gi + mu * bi : bi);
-    }
+    });
   }
   ++this->step_;
 }
@@ -126,8 +139,7 @@ void Adam<T>::step() {
     T* m = m_[k].data();
     T* v = v_[k].data();
     const int64_t n = p->value.numel();
-#pragma omp parallel for schedule(static) if (n >= kParallelNumel)
-    for (int64_t i = 0; i < n; ++i) {
+    parallel_for(n, [&](int64_t i) {
       const T wi = w[i] * shrink;
       const T gi = g[i] + l2 * wi;
       const T mi = b1 * m[i] + one_m_b1 * gi;
@@ -135,7 +147,7 @@ void Adam<T>::step() {
       m[i] = mi;
       v[i] = vi;
       w[i] = wi - step_size * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
-    }
+    });
   }
   ++this->step_;
 }
@@ -233,8 +245,7 @@ void EMA<T>::update() {
     T* e = shadow_[k].data();
     const T* w = params_[k]->value.data();
     const int64_t n = shadow_[k].numel();
-#pragma omp parallel for schedule(static) if (n >= kParallelNumel)
-    for (int64_t i = 0; i < n; ++i) e[i] = a * e[i] + b * w[i];
+    parallel_for(n, [&](int64_t i) { e[i] = a * e[i] + b * w[i]; });
   }
   ++updates_;
 }

@@ -9,4 +9,11 @@ if(TARGET autodiff)
       symflow_test(nn_${t}_test SOURCES ${t}_test.cc LIBS nn Ceres::ceres TIMEOUT 120)
     endif()
   endforeach()
+  if(TARGET nn_ceres_test)
+    # Debian's Ceres (a static library) is built for plain x86-64; Eigen code inlined here with
+    # -march=native (AVX-512, 64-byte alignment) would disagree with it on the Eigen objects that
+    # cross the library boundary (GradientChecker::ProbeResults), so this file is compiled
+    # without the wide vector extensions.
+    target_compile_options(nn_ceres_test PRIVATE -mno-avx512f -mno-avx2 -mno-avx -mno-fma)
+  endif()
 endif()
