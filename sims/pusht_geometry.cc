@@ -2,6 +2,7 @@
 // Boost.Geometry 1.74 trips -Wmaybe-uninitialized inside its rescale policy (a false positive
 // in library code); this file holds nothing but thin wrappers over it.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#define BOOST_ALLOW_DEPRECATED_HEADERS  // Boost 1.74 notes its own deprecated includes
 #include <boost/geometry.hpp>
 #include <boost/geometry/geometries/point_xy.hpp>
 #include <boost/geometry/geometries/polygon.hpp>
