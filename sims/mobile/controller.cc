@@ -1,0 +1,198 @@
+// Whole-body differential IK: see controller.h for the problem solved at every physics step.
+#include "sims/mobile/controller.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace symflow::sims::mobile {
+namespace {
+
+// IK joint k -> robot joint index (qpos/qvel/ctrl): base 0..2, lift 3, left arm 4..10, right
+// arm 13..19.
+constexpr int ik_joint(int k) { return k < 11 ? k : k + 2; }
+
+}  // namespace
+
+void rot_from_6d(const double* r6, double* rot) {
+  // Columns b1, b2, b3 of the result; r6 = (r1, r2).
+  double b1[3] = {r6[0], r6[1], r6[2]};
+  double n1 = std::sqrt(b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2]);
+  if (!(n1 > 1e-9)) b1[0] = 1, b1[1] = 0, b1[2] = 0, n1 = 1;
+  for (double& v : b1) v /= n1;
+  const double d = b1[0] * r6[3] + b1[1] * r6[4] + b1[2] * r6[5];
+  double b2[3] = {r6[3] - d * b1[0], r6[4] - d * b1[1], r6[5] - d * b1[2]};
+  double n2 = std::sqrt(b2[0] * b2[0] + b2[1] * b2[1] + b2[2] * b2[2]);
+  if (!(n2 > 1e-9)) {
+    // Any unit vector orthogonal to b1.
+    static const double ex[3] = {1, 0, 0}, ey[3] = {0, 1, 0};
+    const double* e = std::abs(b1[0]) < 0.9 ? ex : ey;
+    const double dd = b1[0] * e[0] + b1[1] * e[1] + b1[2] * e[2];
+    for (int i = 0; i < 3; ++i) b2[i] = e[i] - dd * b1[i];
+    n2 = std::sqrt(b2[0] * b2[0] + b2[1] * b2[1] + b2[2] * b2[2]);
+  }
+  for (double& v : b2) v /= n2;
+  const double b3[3] = {b1[1] * b2[2] - b1[2] * b2[1], b1[2] * b2[0] - b1[0] * b2[2],
+                        b1[0] * b2[1] - b1[1] * b2[0]};
+  for (int i = 0; i < 3; ++i) rot[3 * i] = b1[i], rot[3 * i + 1] = b2[i], rot[3 * i + 2] = b3[i];
+}
+
+void rot_to_6d(const double* rot, double* r6) {
+  for (int i = 0; i < 3; ++i) r6[i] = rot[3 * i], r6[3 + i] = rot[3 * i + 1];
+}
+
+WholeBodyController::WholeBodyController(const mjModel* m, ControllerOptions opt)
+    : m_(m), kin_(mj_makeData(m)), opt_(opt), jac_(6 * m->nv) {
+  for (int h = 0; h < 2; ++h) {
+    site_[h] = mj_name2id(m, mjOBJ_SITE, tcp_site_name(h));
+    if (site_[h] < 0)
+      throw std::invalid_argument(std::string("WholeBodyController: model has no site '") +
+                                  tcp_site_name(h) + "'");
+  }
+  if (m->nv < kRobotJoints || m->nu < kRobotJoints)
+    throw std::invalid_argument("WholeBodyController: model has fewer than 22 robot joints");
+}
+
+WholeBodyController::~WholeBodyController() { mj_deleteData(kin_); }
+
+void WholeBodyController::reset(const double* qpos_robot) {
+  std::copy(qpos_robot, qpos_robot + kRobotJoints, q_des_.begin());
+  for (int h = 0; h < 2; ++h) target_[h].grip = q_des_[kFingerStart[h]] / kFingerMax;
+}
+
+void WholeBodyController::set_action(const double* a, const double* base) {
+  const double c = std::cos(base[2]), s = std::sin(base[2]);
+  // Base frame -> world: p_w = (x, y, 0) + Rz p_b; R_w = Rz R_b.
+  const double rz[9] = {c, -s, 0, s, c, 0, 0, 0, 1};
+  for (int h = 0; h < 2; ++h) {
+    const double* ah = a + 10 * h;
+    HandTarget& t = target_[h];
+    t.pos[0] = base[0] + c * ah[0] - s * ah[1];
+    t.pos[1] = base[1] + s * ah[0] + c * ah[1];
+    t.pos[2] = ah[2];
+    double rb[9];
+    rot_from_6d(ah + 3, rb);
+    mju_mulMatMat(t.rot, rz, rb, 3, 3, 3);
+    t.grip = std::clamp(ah[9], 0.0, 1.0);
+    if (!std::isfinite(ah[9])) t.grip = 0.0;
+  }
+}
+
+void WholeBodyController::set_targets(const HandTarget& left, const HandTarget& right) {
+  target_[0] = left;
+  target_[1] = right;
+}
+
+void WholeBodyController::update(double dt, double* ctrl) {
+  using Mat = Eigen::Matrix<double, 12, kIkJoints>;
+  using Sq = Eigen::Matrix<double, kIkJoints, kIkJoints>;
+  using Vec = Eigen::Matrix<double, kIkJoints, 1>;
+
+  // Forward kinematics of the desired configuration on the kinematics-only copy.
+  for (int i = 0; i < kRobotJoints; ++i) kin_->qpos[i] = q_des_[i];
+  mj_kinematics(m_, kin_);
+  mj_comPos(m_, kin_);
+
+  Mat J;
+  Eigen::Matrix<double, 12, 1> e;
+  double* jp = jac_.data();
+  double* jr = jac_.data() + 3 * m_->nv;
+  for (int h = 0; h < 2; ++h) {
+    mj_jacSite(m_, kin_, jp, jr, site_[h]);
+    for (int r = 0; r < 3; ++r)
+      for (int k = 0; k < kIkJoints; ++k) {
+        J(6 * h + r, k) = jp[r * m_->nv + ik_joint(k)];
+        J(6 * h + 3 + r, k) = opt_.rot_weight * jr[r * m_->nv + ik_joint(k)];
+      }
+    const double* xp = kin_->site_xpos + 3 * site_[h];
+    const double* xr = kin_->site_xmat + 9 * site_[h];
+    double ep[3] = {target_[h].pos[0] - xp[0], target_[h].pos[1] - xp[1],
+                    target_[h].pos[2] - xp[2]};
+    // Rotation error: the rotation vector of R_target R_current^T (world frame).
+    double rerr[9], q[4], w[3];
+    mju_mulMatMatT(rerr, target_[h].rot, xr, 3, 3, 3);
+    mju_mat2Quat(q, rerr);
+    mju_quat2Vel(w, q, 1.0);
+    const double np = std::sqrt(ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2]);
+    const double nw = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    last_err_[h] = np;
+    const double sp = np > opt_.max_lin_speed * dt ? opt_.max_lin_speed * dt / np : 1.0;
+    const double sw = nw > opt_.max_ang_speed * dt ? opt_.max_ang_speed * dt / nw : 1.0;
+    for (int r = 0; r < 3; ++r) {
+      e(6 * h + r) = sp * ep[r];
+      e(6 * h + 3 + r) = opt_.rot_weight * sw * w[r];
+    }
+  }
+
+  // Damping with the cost on base motion; the posture step, towards the nominal arm posture
+  // and lift, is projected onto the (damped) null space of the task:
+  //   dq = A⁻¹ Jᵀ e + (p - A⁻¹ Jᵀ J p),  A = JᵀJ + D,  p = β dt (q_nom - q_des).
+  Vec d = Vec::Constant(opt_.damping), post = Vec::Zero();
+  d(0) += opt_.base_cost, d(1) += opt_.base_cost, d(2) += opt_.base_yaw_cost;
+  const auto& nom = opt_.nominal_arm;
+  for (int k = 3; k < kIkJoints; ++k) {
+    const double qn = k == 3 ? opt_.nominal_lift : nom[(k - 4) % 7];
+    post(k) = opt_.posture_gain * dt * (qn - q_des_[ik_joint(k)]);
+  }
+  if (!opt_.base_enabled) J.leftCols<3>().setZero();
+
+  // Solve, then fix joints that would cross a limit at the limit and solve again (twice).
+  std::array<bool, kIkJoints> fixed{};
+  Vec dq = Vec::Zero();
+  for (int pass = 0; pass < 3; ++pass) {
+    Mat Jf = J;
+    Eigen::Matrix<double, 12, 1> ef = e;
+    Vec p = post;
+    for (int k = 0; k < kIkJoints; ++k)
+      if (fixed[k]) {
+        ef -= J.col(k) * dq(k);
+        Jf.col(k).setZero();
+        p(k) = 0;
+      }
+    Sq A = Jf.transpose() * Jf;
+    A.diagonal() += d;
+    Vec sol = A.ldlt().solve(Jf.transpose() * ef);
+    // The posture step is projected with the base columns removed, so that it never moves
+    // the base (a posture the task cannot reach would otherwise make the base creep).
+    Mat Ja = Jf;
+    Ja.leftCols<3>().setZero();
+    Sq Aa = Ja.transpose() * Ja;
+    Aa.diagonal() += d;
+    sol += p - Aa.ldlt().solve(Ja.transpose() * (Ja * p));
+    bool changed = false;
+    for (int k = 0; k < kIkJoints; ++k) {
+      if (fixed[k]) continue;
+      dq(k) = sol(k);
+      const int j = ik_joint(k);
+      if (k < 3 && !opt_.base_enabled) dq(k) = 0;
+      if (m_->jnt_limited[j]) {
+        const double lo = m_->jnt_range[2 * j], hi = m_->jnt_range[2 * j + 1];
+        if (q_des_[j] + dq(k) > hi) dq(k) = hi - q_des_[j], fixed[k] = true, changed = true;
+        if (q_des_[j] + dq(k) < lo) dq(k) = lo - q_des_[j], fixed[k] = true, changed = true;
+      }
+    }
+    if (!changed) break;
+  }
+  // Speed caps per joint, then integrate.
+  for (int k = 0; k < kIkJoints; ++k) {
+    const double cap = k < 2
+                           ? opt_.max_base_speed * dt
+                           : (k == 2 ? 0.5 * opt_.max_joint_speed * dt : opt_.max_joint_speed * dt);
+    const int j = ik_joint(k);
+    q_des_[j] += std::clamp(dq(k), -cap, cap);
+    if (m_->jnt_limited[j])
+      q_des_[j] = std::clamp(q_des_[j], m_->jnt_range[2 * j], m_->jnt_range[2 * j + 1]);
+  }
+  // Fingers: rate-limited towards the commanded opening, both fingers alike.
+  for (int h = 0; h < 2; ++h) {
+    const double goal = target_[h].grip * kFingerMax, cap = opt_.max_finger_speed * dt;
+    for (int f = 0; f < 2; ++f) {
+      double& q = q_des_[kFingerStart[h] + f];
+      q += std::clamp(goal - q, -cap, cap);
+    }
+  }
+  for (int i = 0; i < kRobotJoints; ++i) ctrl[i] = q_des_[i];
+}
+
+}  // namespace symflow::sims::mobile

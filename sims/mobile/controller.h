@@ -1,0 +1,105 @@
+// Whole-body differential-IK controller of the bimanual mobile manipulator.
+//
+// The policy's 20-D action (per hand: target position 3, 6-D orientation 6, gripper 1, in the
+// robot base frame) is tracked by damped least squares over the 18 joints base x / y / yaw,
+// torso lift and the two arms. The solve integrates joint targets on a kinematics-only copy of
+// the robot (q_des) and sends q_des to the position actuators, so a pad commanded inside an
+// object keeps squeezing it (a "current position + step" command would cap the force).
+//
+// One update() per physics step solves
+//   dq = A⁻¹ Jᵀ e + (p - A⁻¹ Jᵀ J p),  A = Jᵀ J + D,  p = β dt (q_nom - q_des) on arms + lift
+// with J (12 x 18) the tool-centre Jacobians of both hands (position rows, then rotation rows
+// scaled by rot_weight), e the pose errors capped to max speeds times dt, D the damping
+// (larger on the base: the cost on base motion) and p the posture step projected onto the
+// damped null space of the task. Joints that would leave their limits are fixed at the limit and
+// the rest is solved again. Everything is symmetric under the reflection (equal left/right weights,
+// a mirror-invariant nominal posture), so mirrored targets from a mirrored state give mirrored
+// joint targets up to rounding.
+#pragma once
+
+#include <mujoco/mujoco.h>
+
+#include <array>
+#include <vector>
+
+#include "sims/mobile/robot.h"
+
+namespace symflow::sims::mobile {
+
+inline constexpr int kIkJoints = 18;  // base x, y, yaw, lift, left arm 7, right arm 7
+inline constexpr int kActionDim = 20;
+
+// Nominal arm postures. Forward: upper arm 69 degrees down and rolled half a turn, so the elbow
+// bends upward and the hand points forward horizontally at table height (tool z down). Down:
+// upper arm slightly raised, elbow bent down, hand pointing straight down (tool z forward).
+inline constexpr std::array<double, 7> kNominalArmForward = {0.0, 1.2, 3.14159265358979, 1.2, 0.0,
+                                                             0.0, 0.0};
+inline constexpr std::array<double, 7> kNominalArmDown = {0.0, -0.3, 0.0, 1.9, 0.0, 0.0, 0.0};
+
+struct ControllerOptions {
+  double damping = 1e-4;           // λ² on every joint
+  double base_cost = 3.0;          // extra λ² on base x and y (m² per m² of error)
+  double base_yaw_cost = 3.0;      // extra λ² on the base yaw
+  bool base_enabled = true;        // false: base x, y, yaw stay where reset() put them
+  double rot_weight = 0.3;         // weight of the orientation rows (m per rad)
+  double posture_gain = 0.5;       // β: posture error corrected per second, in the null space
+  double max_lin_speed = 0.6;      // tool-centre target speed cap (m/s)
+  double max_ang_speed = 2.0;      // tool orientation speed cap (rad/s)
+  double max_joint_speed = 2.0;    // arm and lift joint speed cap (rad/s or m/s)
+  double max_base_speed = 0.5;     // base x, y speed cap (m/s); yaw uses max_joint_speed / 2
+  double max_finger_speed = 0.12;  // finger target speed (m/s)
+  // Nominal posture of the posture term (equal for both arms, so mirror-invariant) and lift.
+  std::array<double, 7> nominal_arm = kNominalArmForward;
+  double nominal_lift = 0.12;
+};
+
+// Targets of one hand in the world frame.
+struct HandTarget {
+  double pos[3] = {0, 0, 0};
+  double rot[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major rotation matrix
+  double grip = 1.0;                            // 1 open .. 0 closed
+};
+
+// Gram-Schmidt of the 6-D orientation (r1, r2 = first two columns) into a rotation matrix
+// (row-major). Degenerate input (|r1| or the part of r2 orthogonal to r1 below 1e-9) gives the
+// identity's corresponding columns.
+void rot_from_6d(const double* r6, double* rot);
+// The first two columns of a row-major rotation matrix: (r1, r2).
+void rot_to_6d(const double* rot, double* r6);
+
+class WholeBodyController {
+ public:
+  WholeBodyController(const mjModel* m, ControllerOptions opt = {});
+  ~WholeBodyController();
+  WholeBodyController(const WholeBodyController&) = delete;
+  WholeBodyController& operator=(const WholeBodyController&) = delete;
+
+  const ControllerOptions& options() const { return opt_; }
+
+  // q_des := the robot joints of qpos (kRobotJoints entries); finger targets likewise.
+  void reset(const double* qpos_robot);
+  // Sets the targets from a 20-D action in the base frame given by base pose (x, y, yaw).
+  void set_action(const double* action, const double* base_pose);
+  void set_targets(const HandTarget& left, const HandTarget& right);
+  // One IK step over dt seconds; writes the 22 robot actuator targets to ctrl.
+  void update(double dt, double* ctrl);
+
+  const double* q_des() const { return q_des_.data(); }  // (kRobotJoints)
+  void set_q_des(const double* q) { std::copy(q, q + kRobotJoints, q_des_.begin()); }
+  const HandTarget& target(int hand) const { return target_[hand]; }
+  // Tool-centre pose of q_des (world frame): position error norm of each hand after the
+  // last update, for tracking diagnostics.
+  double last_pos_error(int hand) const { return last_err_[hand]; }
+
+ private:
+  const mjModel* m_;
+  mjData* kin_;  // kinematics-only copy (qpos = q_des)
+  ControllerOptions opt_;
+  int site_[2];
+  std::array<double, kRobotJoints> q_des_{};
+  HandTarget target_[2];
+  double last_err_[2] = {0, 0};
+  std::vector<double> jac_;  // (2 x 3 x nv): position then rotation Jacobian of one site
+};
+
+}  // namespace symflow::sims::mobile

@@ -1,0 +1,426 @@
+// The four mobile-manipulation tasks: scenes, reset laws, observations, success tests.
+#include "sims/mobile/tasks.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+#include "sims/registry.h"
+
+namespace symflow::sims::mobile {
+namespace {
+
+std::string num(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+std::string vec3(double x, double y, double z) { return num(x) + " " + num(y) + " " + num(z); }
+double uniform(std::mt19937_64& rng, double lo, double hi) {
+  return std::uniform_real_distribution<double>(lo, hi)(rng);
+}
+void yaw_quat(double yaw, double* q) {
+  q[0] = std::cos(0.5 * yaw), q[1] = 0, q[2] = 0, q[3] = std::sin(0.5 * yaw);
+}
+
+// The reflection of a position (3) and a 6-D orientation (6) block.
+void pose_reflection(eq::SignedPerm& p, int at, bool with_rot) {
+  static const int8_t s[9] = {1, -1, 1, 1, -1, 1, -1, 1, -1};
+  for (int i = 0; i < (with_rot ? 9 : 3); ++i) p.sign[at + i] = s[i];
+}
+std::vector<std::string> pose_names(const std::string& p, bool with_rot) {
+  std::vector<std::string> n = {p + "_x", p + "_y", p + "_z"};
+  if (with_rot)
+    for (const char* c : {"_r1_x", "_r1_y", "_r1_z", "_r2_x", "_r2_y", "_r2_z"}) n.push_back(p + c);
+  return n;
+}
+
+std::string table_xml(double hx, double hy) {
+  return "<body name=\"table\" pos=\"0.8 0 " + num(kTableTop) + "\"><geom type=\"box\" pos=\"0 0 " +
+         num(-0.5 * kTableTop) + "\" size=\"" + vec3(hx, hy, 0.5 * kTableTop) +
+         "\" rgba=\"0.55 0.4 0.25 1\"/></body>";
+}
+
+// Writes a free body's pose (world) as base-frame position (3) and 6-D orientation (6).
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+class BoxLiftEnv : public MobileEnv {
+ public:
+  BoxLiftEnv() : MobileEnv("box_lift", "default", 150) { init(); }
+  std::unique_ptr<Env> clone() const override { return clone_into(std::make_unique<BoxLiftEnv>()); }
+
+ protected:
+  std::string scene_xml() const override {
+    const auto& h = BoxLiftSpec::half;
+    const double ixx = BoxLiftSpec::mass / 3 * (h[1] * h[1] + h[2] * h[2]);
+    const double iyy = BoxLiftSpec::mass / 3 * (h[0] * h[0] + h[2] * h[2]);
+    const double izz = BoxLiftSpec::mass / 3 * (h[0] * h[0] + h[1] * h[1]);
+    return table_xml(0.32, 0.5) +
+           "<body name=\"box\" pos=\"0.6 -0.2 0.82\"><freejoint name=\"box\"/>" +
+           "<inertial pos=\"0 0 0\" mass=\"" + num(BoxLiftSpec::mass) + "\" diaginertia=\"" +
+           vec3(ixx, iyy, izz) + "\"/><geom type=\"box\" size=\"" + vec3(h[0], h[1], h[2]) +
+           "\" rgba=\"0.9 0.75 0.3 1\"/></body>";
+  }
+  ControllerOptions controller_options() const override {
+    ControllerOptions o;
+    o.nominal_arm = kNominalArmDown;  // the hands press the side faces pointing down
+    o.nominal_lift = 0.25;
+    return o;
+  }
+  std::array<double, 7> home_arm() const override { return kNominalArmDown; }
+  double home_lift() const override { return kLiftMax; }  // hands start above the box
+  void bind() override {
+    table_ = mj_name2id(model_.get(), mjOBJ_BODY, "table");
+    box_ = mj_name2id(model_.get(), mjOBJ_BODY, "box");
+    box_q_ = model_->jnt_qposadr[mj_name2id(model_.get(), mjOBJ_JOINT, "box")];
+  }
+  std::vector<std::string> extra_obs_names() const override { return pose_names("box", true); }
+  eq::SignedPerm extra_obs_reflection() const override {
+    eq::SignedPerm p = eq::SignedPerm::identity(9);
+    pose_reflection(p, 0, true);
+    return p;
+  }
+  // [table x, table y, seconds held above the goal height]
+  eq::SignedPerm task_state_reflection() const override {
+    eq::SignedPerm p = eq::SignedPerm::identity(3);
+    p.sign[1] = -1;
+    return p;
+  }
+  void sample(std::mt19937_64& rng) override {
+    task_state_[0] = 0.62, task_state_[1] = -0.15, task_state_[2] = 0;
+    double* q = data_->qpos + box_q_;
+    q[0] = 0.50 + uniform(rng, -0.04, 0.04);
+    q[1] = -0.16 + uniform(rng, -0.04, 0.04);
+    q[2] = kTableTop + BoxLiftSpec::half[2] + 5e-4;
+    yaw_quat(uniform(rng, -0.3, 0.3), q + 3);
+  }
+  void apply_task_state() override {
+    set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
+  }
+  void extra_obs(double* out) const override {
+    double rb[9];
+    to_base(data_->xpos + 3 * box_, out);
+    rot_to_base(data_->xmat + 9 * box_, rb);
+    rot_to_6d(rb, out + 3);
+  }
+  bool update_success() override {
+    const double* r = data_->xmat + 9 * box_;
+    const auto& h = BoxLiftSpec::half;
+    const double bottom = data_->xpos[3 * box_ + 2] - std::abs(r[6]) * h[0] -
+                          std::abs(r[7]) * h[1] - std::abs(r[8]) * h[2];
+    double& held = task_state_[2];
+    held = bottom - kTableTop >= BoxLiftSpec::lift_goal ? held + control_dt() : 0.0;
+    return held >= BoxLiftSpec::hold_goal - 1e-9;
+  }
+  double reward() const override { return std::min(1.0, task_state_[2] / BoxLiftSpec::hold_goal); }
+
+ private:
+  int table_ = -1, box_ = -1, box_q_ = -1;
+};
+
+// ---------------------------------------------------------------------------------------------
+class CabinetEnv : public MobileEnv {
+ public:
+  explicit CabinetEnv(const std::string& variant)
+      : MobileEnv("cabinet_open", variant, 150), wide_(variant == "wide") {
+    init();
+  }
+  std::unique_ptr<Env> clone() const override {
+    return clone_into(std::make_unique<CabinetEnv>(variant_));
+  }
+
+ protected:
+  std::string scene_xml() const override {
+    const auto& hl = CabinetSpec::hinge_local;
+    const auto& hh = CabinetSpec::handle_from_hinge;
+    const std::string wood = "\" rgba=\"0.7 0.7 0.65 1\"/>";
+    std::string s = "<body name=\"cabinet\" pos=\"0.9 -0.25 0\">";
+    s += "<geom type=\"box\" pos=\"0 0 0.2\" size=\"0.2 0.22 0.2" + wood;        // plinth
+    s += "<geom type=\"box\" pos=\"0.19 0 0.68\" size=\"0.01 0.22 0.28" + wood;  // back
+    s += "<geom type=\"box\" pos=\"0 0.21 0.68\" size=\"0.2 0.01 0.28" + wood;   // sides
+    s += "<geom type=\"box\" pos=\"0 -0.21 0.68\" size=\"0.2 0.01 0.28" + wood;
+    s += "<geom type=\"box\" pos=\"0 0 0.95\" size=\"0.2 0.22 0.01" + wood;  // top
+    s += "<geom type=\"box\" pos=\"0 0 0.41\" size=\"0.2 0.22 0.01" + wood;  // bottom
+    s += "<body name=\"door\" pos=\"" + vec3(hl[0], hl[1], hl[2]) + "\">";
+    s += "<joint name=\"door\" type=\"hinge\" axis=\"0 0 1\" limited=\"true\" range=\"0 2.0\" "
+         "damping=\"0.5\" frictionloss=\"0.1\"/>";
+    s += "<inertial pos=\"0 0.21 0\" mass=\"2\" diaginertia=\"0.07 0.05 0.03\"/>";
+    s += "<geom type=\"box\" pos=\"0 0.21 0\" size=\"0.01 0.21 0.27\" rgba=\"0.45 0.55 0.7 1\"/>";
+    for (double z : {-0.07, 0.07})
+      s += "<geom type=\"box\" pos=\"" + vec3(0.5 * (hh[0] - 0.01), hh[1], z) + "\" size=\"" +
+           vec3(0.5 * (-hh[0] - 0.01), 0.008, 0.008) + "\" rgba=\"0.2 0.2 0.2 1\"/>";
+    s += "<geom type=\"capsule\" fromto=\"" + vec3(hh[0], hh[1], -0.08) + " " +
+         vec3(hh[0], hh[1], 0.08) + "\" size=\"" + num(CabinetSpec::handle_radius) +
+         "\" rgba=\"0.2 0.2 0.2 1\"/>";
+    s += "<site name=\"handle\" pos=\"" + vec3(hh[0], hh[1], hh[2]) + "\" size=\"0.01\"/>";
+    s += "</body></body>";
+    return s;
+  }
+  void bind() override {
+    cabinet_ = mj_name2id(model_.get(), mjOBJ_BODY, "cabinet");
+    door_ = mj_name2id(model_.get(), mjOBJ_BODY, "door");
+    handle_ = mj_name2id(model_.get(), mjOBJ_SITE, "handle");
+    door_q_ = model_->jnt_qposadr[mj_name2id(model_.get(), mjOBJ_JOINT, "door")];
+  }
+  std::vector<std::string> extra_obs_names() const override {
+    std::vector<std::string> n = pose_names("handle", false), h = pose_names("hinge", false);
+    n.insert(n.end(), h.begin(), h.end());
+    n.push_back("door_angle");
+    return n;
+  }
+  eq::SignedPerm extra_obs_reflection() const override {
+    eq::SignedPerm p = eq::SignedPerm::identity(7);
+    p.sign[1] = p.sign[4] = -1;
+    return p;
+  }
+  // [cabinet x, y, yaw, handedness (+1: hinge on the cabinet's right as built, -1: mirrored)]
+  eq::SignedPerm task_state_reflection() const override {
+    eq::SignedPerm p = eq::SignedPerm::identity(4);
+    p.sign[1] = p.sign[2] = p.sign[3] = -1;
+    return p;
+  }
+  void sample(std::mt19937_64& rng) override {
+    const double dp = wide_ ? 0.08 : 0.03, dyaw = wide_ ? 0.25 : 0.1;
+    task_state_[0] = 0.9 + uniform(rng, -dp, dp);
+    task_state_[1] = -0.25 + uniform(rng, -dp, dp);
+    task_state_[2] = uniform(rng, -dyaw, dyaw);
+    task_state_[3] = 1;
+  }
+  void apply_task_state() override {
+    set_body_pose(model_.get(), cabinet_, task_state_[0], task_state_[1], 0, task_state_[2]);
+    const int hand = task_state_[3] < 0 ? -1 : 1;
+    if (hand != built_hand_) {
+      mirror_subtree_local(model_.get(), cabinet_);
+      built_hand_ = hand;
+    }
+  }
+  void extra_obs(double* out) const override {
+    to_base(data_->site_xpos + 3 * handle_, out);
+    to_base(data_->xpos + 3 * door_, out + 3);
+    out[6] = data_->qpos[door_q_];
+  }
+  bool update_success() override { return data_->qpos[door_q_] >= CabinetSpec::goal; }
+  double reward() const override {
+    return std::clamp(data_->qpos[door_q_] / CabinetSpec::goal, 0.0, 1.0);
+  }
+
+ private:
+  bool wide_;
+  int cabinet_ = -1, door_ = -1, handle_ = -1, door_q_ = -1;
+  int built_hand_ = 1;
+};
+
+// ---------------------------------------------------------------------------------------------
+class ReachEnv : public MobileEnv {
+ public:
+  explicit ReachEnv(const std::string& variant)
+      : MobileEnv("reach", variant, 100), wide_(variant == "wide") {
+    init();
+  }
+  std::unique_ptr<Env> clone() const override {
+    return clone_into(std::make_unique<ReachEnv>(variant_));
+  }
+  static constexpr double kTol = 0.03;
+
+ protected:
+  std::string scene_xml() const override {
+    std::string s;
+    for (const char* n : {"target_l", "target_r"})
+      s += std::string("<body name=\"") + n + "\" pos=\"0.5 0 0.9\"><geom type=\"sphere\" " +
+           "size=\"0.03\" contype=\"0\" conaffinity=\"0\" rgba=\"0.2 0.9 0.3 0.5\"/></body>";
+    return s;
+  }
+  void bind() override {
+    target_[0] = mj_name2id(model_.get(), mjOBJ_BODY, "target_l");
+    target_[1] = mj_name2id(model_.get(), mjOBJ_BODY, "target_r");
+  }
+  std::vector<std::string> extra_obs_names() const override {
+    std::vector<std::string> n = pose_names("target_l", false), r = pose_names("target_r", false);
+    n.insert(n.end(), r.begin(), r.end());
+    return n;
+  }
+  eq::SignedPerm extra_obs_reflection() const override { return swap_reflection(); }
+  // [left target xyz, right target xyz] (world)
+  eq::SignedPerm task_state_reflection() const override { return swap_reflection(); }
+  void sample(std::mt19937_64& rng) override {
+    // Both boxes lie right of the sagittal plane, so g_r's targets are out of e's distribution.
+    const double d = wide_ ? 0.2 : 0.05;
+    const double c[2][3] = {{0.50, 0.08, 0.95}, {0.55, -0.30, 0.82}};
+    for (int h = 0; h < 2; ++h)
+      for (int i = 0; i < 3; ++i) task_state_[3 * h + i] = c[h][i] + uniform(rng, -d, d);
+  }
+  void apply_task_state() override {
+    for (int h = 0; h < 2; ++h)
+      for (int i = 0; i < 3; ++i) model_->body_pos[3 * target_[h] + i] = task_state_[3 * h + i];
+  }
+  void extra_obs(double* out) const override {
+    for (int h = 0; h < 2; ++h) to_base(task_state_.data() + 3 * h, out + 3 * h);
+  }
+  bool update_success() override {
+    for (int h = 0; h < 2; ++h) {
+      double p[3], r[9];
+      tcp_world(h, p, r);
+      const double* t = task_state_.data() + 3 * h;
+      if (std::hypot(p[0] - t[0], p[1] - t[1], p[2] - t[2]) > kTol) return false;
+    }
+    return true;
+  }
+
+ private:
+  static eq::SignedPerm swap_reflection() {
+    eq::SignedPerm p = eq::SignedPerm::identity(6);
+    for (int i = 0; i < 3; ++i) p.perm[i] = 3 + i, p.perm[3 + i] = i;
+    p.sign[1] = p.sign[4] = -1;
+    return p;
+  }
+  bool wide_;
+  int target_[2] = {-1, -1};
+};
+
+// ---------------------------------------------------------------------------------------------
+class CanInBowlEnv : public MobileEnv {
+ public:
+  CanInBowlEnv() : MobileEnv("can_in_bowl", "default", 150) { init(); }
+  std::unique_ptr<Env> clone() const override {
+    return clone_into(std::make_unique<CanInBowlEnv>());
+  }
+
+ protected:
+  ControllerOptions controller_options() const override {
+    ControllerOptions o;
+    o.base_enabled = false;  // the real-robot analog keeps its base still
+    return o;
+  }
+  std::string scene_xml() const override {
+    using S = CanBowlSpec;
+    std::string s = table_xml(0.3, 0.45);
+    s += "<body name=\"bowl\" pos=\"0.55 0.05 " + num(kTableTop) + "\">";
+    s += "<geom type=\"box\" pos=\"0 0 " + num(0.5 * S::bowl_floor) + "\" size=\"" +
+         vec3(S::bowl_inner_radius + 0.006, S::bowl_inner_radius + 0.006, 0.5 * S::bowl_floor) +
+         "\" rgba=\"0.3 0.6 0.8 1\"/>";
+    const int n = 16;
+    const double r = S::bowl_inner_radius + 0.006, hz = 0.5 * (S::bowl_wall_top - S::bowl_floor);
+    for (int k = 0; k < n; ++k) {
+      const double a = 2 * M_PI * k / n;
+      s += "<geom type=\"box\" pos=\"" +
+           vec3(r * std::cos(a), r * std::sin(a), S::bowl_floor + hz) + "\" quat=\"" +
+           num(std::cos(0.5 * a)) + " 0 0 " + num(std::sin(0.5 * a)) + "\" size=\"" +
+           vec3(0.006, 1.15 * M_PI * r / n, hz) + "\" rgba=\"0.3 0.6 0.8 1\"/>";
+    }
+    s += "</body>";
+    // The can: a square-section collision prism (box-box contacts give a stable stance; MuJoCo
+    // 2.2's convex collider gives a cylinder a single contact) inside a visual cylinder.
+    const double a = S::can_radius * 0.85;
+    const double ixy = S::can_mass / 3 * (a * a + S::can_half_height * S::can_half_height);
+    s += "<body name=\"can\" pos=\"0.55 0.3 " + num(kTableTop + S::can_half_height) +
+         "\"><freejoint name=\"can\"/><inertial pos=\"0 0 0\" mass=\"" + num(S::can_mass) +
+         "\" diaginertia=\"" + vec3(ixy, ixy, S::can_mass / 3 * 2 * a * a) + "\"/>";
+    s += "<geom type=\"box\" size=\"" + vec3(a, a, S::can_half_height) +
+         "\" rgba=\"0.8 0.2 0.2 0.3\"/>";
+    s += "<geom type=\"cylinder\" size=\"" + num(S::can_radius) + " " + num(S::can_half_height) +
+         "\" contype=\"0\" conaffinity=\"0\" mass=\"0\" rgba=\"0.85 0.15 0.15 1\"/></body>";
+    return s;
+  }
+  void bind() override {
+    table_ = mj_name2id(model_.get(), mjOBJ_BODY, "table");
+    bowl_ = mj_name2id(model_.get(), mjOBJ_BODY, "bowl");
+    can_ = mj_name2id(model_.get(), mjOBJ_BODY, "can");
+    can_q_ = model_->jnt_qposadr[mj_name2id(model_.get(), mjOBJ_JOINT, "can")];
+    can_v_ = model_->jnt_dofadr[mj_name2id(model_.get(), mjOBJ_JOINT, "can")];
+  }
+  std::vector<std::string> extra_obs_names() const override {
+    std::vector<std::string> n = pose_names("can", true), b = pose_names("bowl", false);
+    n.insert(n.end(), b.begin(), b.end());
+    return n;
+  }
+  eq::SignedPerm extra_obs_reflection() const override {
+    eq::SignedPerm p = eq::SignedPerm::identity(12);
+    pose_reflection(p, 0, true);
+    pose_reflection(p, 9, false);
+    return p;
+  }
+  // [table x, y, bowl x, y, seconds the can has rested in the bowl, released]
+  eq::SignedPerm task_state_reflection() const override {
+    eq::SignedPerm p = eq::SignedPerm::identity(5);
+    p.sign[1] = p.sign[3] = -1;
+    return p;
+  }
+  void sample(std::mt19937_64& rng) override {
+    task_state_[0] = 0.78, task_state_[1] = 0.15;
+    task_state_[2] = 0.56 + uniform(rng, -0.03, 0.03);
+    task_state_[3] = 0.04 + uniform(rng, -0.02, 0.02);
+    task_state_[4] = 0;
+    double* q = data_->qpos + can_q_;
+    q[0] = 0.56 + uniform(rng, -0.03, 0.03);
+    q[1] = 0.30 + uniform(rng, -0.03, 0.03);
+    q[2] = kTableTop + CanBowlSpec::can_half_height + 5e-4;
+    yaw_quat(uniform(rng, -0.25, 0.25), q + 3);
+  }
+  void apply_task_state() override {
+    set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
+    set_body_pose(model_.get(), bowl_, task_state_[2], task_state_[3], kTableTop, 0);
+  }
+  void extra_obs(double* out) const override {
+    double rb[9];
+    to_base(data_->xpos + 3 * can_, out);
+    rot_to_base(data_->xmat + 9 * can_, rb);
+    rot_to_6d(rb, out + 3);
+    const double b[3] = {task_state_[2], task_state_[3], kTableTop};
+    to_base(b, out + 9);
+  }
+  bool update_success() override {
+    using S = CanBowlSpec;
+    const double* c = data_->xpos + 3 * can_;
+    const double* v = data_->qvel + can_v_;
+    const double dxy = std::hypot(c[0] - task_state_[2], c[1] - task_state_[3]);
+    const double bottom = c[2] - S::can_half_height - kTableTop;
+    bool ok = dxy < S::bowl_inner_radius - S::can_radius + 0.005 && bottom < S::bowl_floor + 0.02 &&
+              data_->xmat[9 * can_ + 8] > 0.9 && std::hypot(v[0], v[1], v[2]) < 0.05;
+    for (int h = 0; h < 2 && ok; ++h) {
+      double p[3], r[9];
+      tcp_world(h, p, r);
+      if (std::hypot(p[0] - c[0], p[1] - c[1], p[2] - c[2]) < 0.07) ok = false;
+    }
+    double& rest = task_state_[4];
+    rest = ok ? rest + control_dt() : 0.0;
+    return rest >= 0.5 - 1e-9;
+  }
+
+ private:
+  int table_ = -1, bowl_ = -1, can_ = -1, can_q_ = -1, can_v_ = -1;
+};
+
+// ---------------------------------------------------------------------------------------------
+std::unique_ptr<MobileEnv> make_mobile_task(const std::string& task, const std::string& variant) {
+  auto bad_variant = [&](const std::string& allowed) {
+    return std::invalid_argument("task '" + task + "': unknown variant '" + variant +
+                                 "' (variants: " + allowed + ")");
+  };
+  const bool def = variant.empty() || variant == "default";
+  if (task == "box_lift") {
+    if (!def) throw bad_variant("default");
+    return std::make_unique<BoxLiftEnv>();
+  }
+  if (task == "can_in_bowl") {
+    if (!def) throw bad_variant("default");
+    return std::make_unique<CanInBowlEnv>();
+  }
+  if (task == "cabinet_open" || task == "reach") {
+    if (!def && variant != "narrow" && variant != "wide") throw bad_variant("narrow, wide");
+    const std::string v = def ? "narrow" : variant;
+    if (task == "reach") return std::make_unique<ReachEnv>(v);
+    return std::make_unique<CabinetEnv>(v);
+  }
+  throw std::invalid_argument("unknown mobile-manipulation task '" + task +
+                              "' (tasks: reach, box_lift, cabinet_open, can_in_bowl)");
+}
+
+}  // namespace symflow::sims::mobile
+
+namespace symflow::sims {
+std::unique_ptr<Env> make_mobile_env(const std::string& task, const std::string& variant) {
+  return mobile::make_mobile_task(task, variant);
+}
+}  // namespace symflow::sims
