@@ -1,7 +1,10 @@
 // Internal: activation functions and their derivatives, shared by linear() and activation().
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <type_traits>
 
 #include "autodiff/tape.h"
@@ -47,21 +50,98 @@ constexpr bool act_needs_input(Act a) {
   return a == Act::kSiLU || a == Act::kGELU || a == Act::kGELUErf || a == Act::kMish;
 }
 
-template <class T>
-inline T sigmoid_of(T z) {
-  // Stable for both signs.
-  if (z >= T(0)) {
-    const T e = std::exp(-z);
-    return T(1) / (T(1) + e);
-  }
-  const T e = std::exp(z);
-  return e / (T(1) + e);
+// ---- Float kernels that vectorise -----------------------------------------------------------
+// glibc's expf/tanhf/erff are scalar calls (GCC only vectorises them under -ffast-math, which the
+// project forbids), and in the fused linear layers they dominated the step. These are
+// branch-free polynomial versions the compiler turns into SIMD code. Accuracy (tested against
+// double in precision_test): exp within 2 ulp; tanh, erf within ~2e-7 absolute.
+
+// e^x for float; inputs are clamped to [-87, 88] (results stay normal and finite).
+inline float fast_exp(float x) {
+  x = std::min(std::max(x, -87.0f), 88.0f);
+  // x = n ln2 + r, |r| <= ln2 / 2; n by round-to-nearest with the 1.5 * 2^23 trick.
+  const float kMagic = 12582912.0f;
+  const float n = (x * 1.44269504088896341f + kMagic) - kMagic;
+  const float r = (x - n * 0.693359375f) + n * 2.12194440e-4f;
+  // Cephes expf polynomial.
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * r * r + r + 1.0f;
+  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof(scale));
+  return p * scale;
+}
+
+// tanh for float: an odd Taylor polynomial for |x| < 0.25 (error < 3e-9), 1 - 2 / (e^{2|x|} + 1)
+// above (absolute error ~1 ulp of 1, relative < 6e-7 since tanh >= 0.245 there).
+inline float fast_tanh(float x) {
+  const float ax = std::abs(x);
+  const float x2 = x * x;
+  const float small =
+      x * (1.0f + x2 * (-1.0f / 3 + x2 * (2.0f / 15 + x2 * (-17.0f / 315 + x2 * (62.0f / 2835)))));
+  const float big = 1.0f - 2.0f / (fast_exp(2.0f * ax) + 1.0f);
+  const float sbig = x < 0 ? -big : big;
+  return ax < 0.25f ? small : sbig;
+}
+
+// erf for float: Abramowitz & Stegun 7.1.26 (absolute error < 1.5e-7).
+inline float fast_erf(float x) {
+  const float ax = std::abs(x);
+  const float t = 1.0f / (1.0f + 0.3275911f * ax);
+  const float poly =
+      t * (0.254829592f +
+           t * (-0.284496736f + t * (1.421413741f + t * (-1.453152027f + t * 1.061405429f))));
+  const float y = 1.0f - poly * fast_exp(-ax * ax);
+  return x < 0 ? -y : y;
 }
 
 template <class T>
-inline T softplus_of(T z) {
-  // log(1 + e^z) = max(z, 0) + log1p(e^-|z|).
-  return std::max(z, T(0)) + std::log1p(std::exp(-std::abs(z)));
+inline T exp_of(T x) {
+  if constexpr (std::is_same_v<T, float>)
+    return fast_exp(x);
+  else
+    return std::exp(x);
+}
+template <class T>
+inline T tanh_of(T x) {
+  if constexpr (std::is_same_v<T, float>)
+    return fast_tanh(x);
+  else
+    return std::tanh(x);
+}
+template <class T>
+inline T erf_of(T x) {
+  if constexpr (std::is_same_v<T, float>)
+    return fast_erf(x);
+  else
+    return std::erf(x);
+}
+
+template <class T>
+inline T sigmoid_of(T z) {
+  if constexpr (std::is_same_v<T, float>) {
+    // fast_exp clamps, so e^{-z} never overflows to inf.
+    return 1.0f / (1.0f + fast_exp(-z));
+  } else {
+    // Stable for both signs.
+    if (z >= T(0)) return T(1) / (T(1) + std::exp(-z));
+    const T e = std::exp(z);
+    return e / (T(1) + e);
+  }
+}
+
+// tanh(softplus(z)) = w (w + 2) / (w (w + 2) + 2) with w = e^z (no log needed); 1 above z = 20
+// (where it equals 1 in double to 1e-17).
+template <class T>
+inline T tanh_softplus(T z) {
+  const T w = exp_of(std::min(z, T(20)));
+  const T a = w * (w + T(2));
+  return a / (a + T(2));
 }
 
 constexpr double kSqrt2OverPi = 0.79788456080286535588;  // sqrt(2 / pi)
@@ -80,15 +160,15 @@ inline T act_forward(T z) {
     return z * sigmoid_of(z);
   } else if constexpr (A == Act::kGELU) {
     const T u = T(kSqrt2OverPi) * (z + T(kGeluC) * z * z * z);
-    return T(0.5) * z * (T(1) + std::tanh(u));
+    return T(0.5) * z * (T(1) + tanh_of(u));
   } else if constexpr (A == Act::kGELUErf) {
-    return T(0.5) * z * (T(1) + std::erf(z * T(kInvSqrt2)));
+    return T(0.5) * z * (T(1) + erf_of(z * T(kInvSqrt2)));
   } else if constexpr (A == Act::kTanh) {
-    return std::tanh(z);
+    return tanh_of(z);
   } else if constexpr (A == Act::kSigmoid) {
     return sigmoid_of(z);
   } else {  // kMish
-    return z * std::tanh(softplus_of(z));
+    return z * tanh_softplus(z);
   }
 }
 
@@ -108,20 +188,20 @@ inline T act_derivative(T z, T y) {
     // y = 0.5 z (1 + t), t = tanh(u), u = c (z + a z^3):
     // y' = 0.5 (1 + t) + 0.5 z (1 - t^2) c (1 + 3 a z^2).
     const T z2 = z * z;
-    const T t = std::tanh(T(kSqrt2OverPi) * (z + T(kGeluC) * z2 * z));
+    const T t = tanh_of(T(kSqrt2OverPi) * (z + T(kGeluC) * z2 * z));
     return T(0.5) * (T(1) + t) +
            T(0.5) * z * (T(1) - t * t) * T(kSqrt2OverPi) * (T(1) + T(3 * kGeluC) * z2);
   } else if constexpr (A == Act::kGELUErf) {
     // y = z Phi(z): y' = Phi(z) + z phi(z).
-    return T(0.5) * (T(1) + std::erf(z * T(kInvSqrt2))) +
-           z * T(kInvSqrt2Pi) * std::exp(T(-0.5) * z * z);
+    return T(0.5) * (T(1) + erf_of(z * T(kInvSqrt2))) +
+           z * T(kInvSqrt2Pi) * exp_of(T(-0.5) * z * z);
   } else if constexpr (A == Act::kTanh) {
     return T(1) - y * y;
   } else if constexpr (A == Act::kSigmoid) {
     return y * (T(1) - y);
   } else {  // kMish
     // y = z t, t = tanh(softplus(z)): y' = t + z (1 - t^2) sigmoid(z).
-    const T t = std::tanh(softplus_of(z));
+    const T t = tanh_softplus(z);
     return t + z * (T(1) - t * t) * sigmoid_of(z);
   }
 }

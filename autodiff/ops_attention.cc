@@ -11,6 +11,7 @@
 #include <limits>
 #include <string>
 
+#include "autodiff/act_math.h"
 #include "autodiff/kernels.h"
 #include "autodiff/ops.h"
 
@@ -107,6 +108,7 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
         }
         const T* kj = K + (b * Tk + j) * ldq + h * Dk;
         T s = 0;
+#pragma omp simd reduction(+ : s)
         for (int64_t d = 0; d < Dk; ++d) s += qi[d] * kj[d];
         s *= sc;
         if (M) s += M[moff + i * Tk + j];
@@ -120,8 +122,9 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
         continue;
       }
       T sum = 0;
+#pragma omp simd reduction(+ : sum)
       for (int64_t j = 0; j < Tk; ++j) {
-        p[j] = std::exp(p[j] - mx);  // exp(-inf) = 0 for masked entries
+        p[j] = keepv && !keepv[moff + i * Tk + j] ? T(0) : detail::exp_of(p[j] - mx);
         sum += p[j];
       }
       const T inv = T(1) / sum;
@@ -188,6 +191,7 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
       for (int64_t j = 0; j < Tk; ++j) {
         const T* vj = V + (b * Tk + j) * ldv + h * Dv;
         T s = 0;
+#pragma omp simd reduction(+ : s)
         for (int64_t e = 0; e < Dv; ++e) s += doi[e] * vj[e];
         ds[j] = s;
         dot += p[j] * s;

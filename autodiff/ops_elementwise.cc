@@ -231,6 +231,7 @@ void detail::bw_broadcast(Tape<T>& t, const Node<T>& n) {
 #pragma omp parallel for schedule(static) if (R * D >= kParallelElems)
         for (int64_t r = 0; r < R; ++r) {
           T s = 0;
+#pragma omp simd reduction(+ : s)
           for (int64_t j = 0; j < D; ++j) s += dy[r * D + j];
           db[r] += s;
         }
@@ -244,6 +245,7 @@ void detail::bw_broadcast(Tape<T>& t, const Node<T>& n) {
 #pragma omp parallel for schedule(static) if (R * D >= kParallelElems)
         for (int64_t r = 0; r < R; ++r) {
           T s = 0;
+#pragma omp simd reduction(+ : s)
           for (int64_t j = 0; j < D; ++j) s += dy[r * D + j] * a[r * D + j];
           db[r] += s;
         }
@@ -327,7 +329,7 @@ static Var<T> unary(Var<T> x, Op op, double c, Act act, const char* who) {
       break;
     case Op::kExp:
 #pragma omp parallel for schedule(static) if (N >= kParallelElems)
-      for (int64_t e = 0; e < N; ++e) o[e] = std::exp(a[e]);
+      for (int64_t e = 0; e < N; ++e) o[e] = detail::exp_of(a[e]);
       break;
     case Op::kLog:
 #pragma omp parallel for schedule(static) if (N >= kParallelElems)

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <string>
 
+#include "autodiff/act_math.h"
 #include "autodiff/kernels.h"
 #include "autodiff/ops.h"
 
@@ -67,10 +68,12 @@ static Var<T> softmax_impl(Var<T> x, bool log_form, const char* who) {
     const T* ar = a + r * D;
     T* orow = o + r * D;
     T m = ar[0];
+#pragma omp simd reduction(max : m)
     for (int64_t j = 1; j < D; ++j) m = std::max(m, ar[j]);
     T s = 0;
+#pragma omp simd reduction(+ : s)
     for (int64_t j = 0; j < D; ++j) {
-      orow[j] = std::exp(ar[j] - m);
+      orow[j] = detail::exp_of(ar[j] - m);
       s += orow[j];
     }
     if (log_form) {
@@ -105,6 +108,7 @@ void detail::bw_softmax(Tape<T>& t, const Node<T>& n) {
     const T* y = n.value + r * D;
     const T* dy = n.grad + r * D;
     T dot = 0;
+#pragma omp simd reduction(+ : dot)
     for (int64_t j = 0; j < D; ++j) dot += dy[j] * y[j];
     T* d = dx + r * D;
     for (int64_t j = 0; j < D; ++j) d[j] += y[j] * (dy[j] - dot);
@@ -123,9 +127,10 @@ void detail::bw_log_softmax(Tape<T>& t, const Node<T>& n) {
     const T* y = n.value + r * D;
     const T* dy = n.grad + r * D;
     T s = 0;
+#pragma omp simd reduction(+ : s)
     for (int64_t j = 0; j < D; ++j) s += dy[j];
     T* d = dx + r * D;
-    for (int64_t j = 0; j < D; ++j) d[j] += dy[j] - std::exp(y[j]) * s;
+    for (int64_t j = 0; j < D; ++j) d[j] += dy[j] - detail::exp_of(y[j]) * s;
   }
 }
 
@@ -154,6 +159,7 @@ Var<T> rms_norm(Var<T> x, Var<T> g, double eps) {
   for (int64_t r = 0; r < R; ++r) {
     const T* ar = a + r * D;
     T ss = 0;
+#pragma omp simd reduction(+ : ss)
     for (int64_t j = 0; j < D; ++j) ss += ar[j] * ar[j];
     const T ri = T(1) / std::sqrt(ss / static_cast<T>(D) + e);
     rinv[r] = ri;
@@ -185,6 +191,7 @@ void detail::bw_rms_norm(Tape<T>& t, const Node<T>& n) {
     const T* dy = n.grad + r * D;
     const T ri = rinv[r];
     T dot = 0;  // sum_k dxh_k xh_k
+#pragma omp simd reduction(+ : dot)
     for (int64_t j = 0; j < D; ++j) dot += dy[j] * g[j] * xr[j] * ri;
     const T c = dot * invD;
     T* d = dx + r * D;
@@ -220,9 +227,11 @@ Var<T> layer_norm(Var<T> x, Var<T> g, Var<T> b, double eps) {
   for (int64_t r = 0; r < R; ++r) {
     const T* ar = a + r * D;
     T mu = 0;
+#pragma omp simd reduction(+ : mu)
     for (int64_t j = 0; j < D; ++j) mu += ar[j];
     mu *= invD;
     T var = 0;
+#pragma omp simd reduction(+ : var)
     for (int64_t j = 0; j < D; ++j) var += (ar[j] - mu) * (ar[j] - mu);
     var *= invD;
     const T ri = T(1) / std::sqrt(var + e);
@@ -260,6 +269,7 @@ void detail::bw_layer_norm(Tape<T>& t, const Node<T>& n) {
     const T* dy = n.grad + r * D;
     const T m = mu[r], ri = rinv[r];
     T s1 = 0, s2 = 0;  // sum_k dxh_k, sum_k dxh_k xh_k
+#pragma omp simd reduction(+ : s1, s2)
     for (int64_t j = 0; j < D; ++j) {
       const T dxh = dy[j] * g[j];
       s1 += dxh;

@@ -10,6 +10,7 @@
 // Prints one line per workload: median, p25, p75 ms per step over `steps` steps after 20 warm-up
 // steps (oneDNN JIT-compiles each new GEMM shape on first use). Threads: OMP_NUM_THREADS.
 #include <omp.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -59,9 +60,17 @@ struct Block {
   Linear q, k, v, o, f1, f2;
   bool rms;
   Block(int64_t d, uint64_t seed, bool rms_norm)
-      : g1("g1", {d}), b1("b1", {d}), g2("g2", {d}), b2("b2", {d}), q(d, d, seed),
-        k(d, d, seed + 2), v(d, d, seed + 4), o(d, d, seed + 6), f1(d, 4 * d, seed + 8),
-        f2(4 * d, d, seed + 10), rms(rms_norm) {
+      : g1("g1", {d}),
+        b1("b1", {d}),
+        g2("g2", {d}),
+        b2("b2", {d}),
+        q(d, d, seed),
+        k(d, d, seed + 2),
+        v(d, d, seed + 4),
+        o(d, d, seed + 6),
+        f1(d, 4 * d, seed + 8),
+        f2(4 * d, d, seed + 10),
+        rms(rms_norm) {
     g1.value.fill(1);
     g2.value.fill(1);
   }
@@ -91,6 +100,8 @@ void run(const char* name, int steps, const std::function<void(Tape<float>&)>& s
     step(t);
   }
   std::vector<double> ms;
+  rusage ru0, ru1;
+  getrusage(RUSAGE_SELF, &ru0);
   for (int s = 0; s < steps; ++s) {
     const auto t0 = std::chrono::steady_clock::now();
     t.clear();
@@ -98,12 +109,15 @@ void run(const char* name, int steps, const std::function<void(Tape<float>&)>& s
     const auto t1 = std::chrono::steady_clock::now();
     ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
   }
+  getrusage(RUSAGE_SELF, &ru1);
+  const double faults = double(ru1.ru_minflt - ru0.ru_minflt) / steps;
   double p25, p75;
   const double med = median_ms(ms, &p25, &p75);
   const TapeStats st = t.stats();
-  std::printf("%-4s fwd+bwd median_ms=%.3f p25_ms=%.3f p75_ms=%.3f nodes=%lld arena_MB=%.1f\n",
-              name, med, p25, p75, static_cast<long long>(st.nodes),
-              st.arena_capacity * 4.0 / 1e6);
+  std::printf(
+      "%-4s fwd+bwd median_ms=%.3f p25_ms=%.3f p75_ms=%.3f nodes=%lld arena_MB=%.1f "
+      "faults/step=%.1f\n",
+      name, med, p25, p75, static_cast<long long>(st.nodes), st.arena_capacity * 4.0 / 1e6, faults);
 }
 
 }  // namespace

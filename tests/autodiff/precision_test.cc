@@ -118,6 +118,44 @@ TEST(Precision, FloatForwardAndBackwardMatchDouble) {
       "elementwise");
 }
 
+TEST(Precision, VectorisedActivationsMatchDoubleOverAWideRange) {
+  // The float path uses polynomial exp/tanh/erf; compare values and derivatives with double.
+  const int64_t n = 4001;
+  Tensor<double> xd({n});
+  Tensor<float> xf({n});
+  for (int64_t e = 0; e < n; ++e) {
+    xd[e] = -20.0 + 40.0 * e / (n - 1);
+    xf[e] = static_cast<float>(xd[e]);
+    xd[e] = xf[e];  // the same inputs exactly
+  }
+  for (Act act :
+       {Act::kReLU, Act::kSiLU, Act::kGELU, Act::kGELUErf, Act::kTanh, Act::kSigmoid, Act::kMish}) {
+    Tape<double> td;
+    Tape<float> tf;
+    Var<double> vd = td.input(xd, true);
+    Var<float> vf = tf.input(xf, true);
+    Var<double> yd = activation(vd, act);
+    Var<float> yf = activation(vf, act);
+    td.backward(sum(yd));
+    tf.backward(sum(yf));
+    double ev = 0, eg = 0;
+    for (int64_t e = 0; e < n; ++e) {
+      ev = std::max(
+          ev, std::abs(yf.value()[e] - yd.value()[e]) / std::max(1.0, std::abs(yd.value()[e])));
+      eg = std::max(eg,
+                    std::abs(vf.grad()[e] - vd.grad()[e]) / std::max(1.0, std::abs(vd.grad()[e])));
+    }
+    EXPECT_LT(ev, 1e-6) << act_name(act) << " value";
+    EXPECT_LT(eg, 2e-6) << act_name(act) << " derivative";
+  }
+  // exp itself, relative error, over the range where it is finite in float.
+  Tape<float> tf;
+  Var<float> y = exp(tf.input(xf));
+  double er = 0;
+  for (int64_t e = 0; e < n; ++e) er = std::max(er, std::abs(y.value()[e] / std::exp(xd[e]) - 1));
+  EXPECT_LT(er, 3e-7);
+}
+
 TEST(Determinism, SameInputsGiveBitwiseIdenticalGradients) {
   auto run = [](std::vector<float>* grads) {
     Param<float> W1("W1", {96, 40}), b1("b1", {96}), W2("W2", {40, 96});
