@@ -12,3 +12,6 @@ if(TARGET autodiff)
   list(APPEND _nn_public autodiff)
 endif()
 symflow_library(nn SOURCES ${_nn_sources} PUBLIC ${_nn_public} PRIVATE nlohmann_json::nlohmann_json)
+# sqrt in the fused Adam update vectorises only without errno semantics (this is not
+# -ffast-math: IEEE results, NaN and infinity handling are unchanged).
+target_compile_options(nn PRIVATE -fno-math-errno)

@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -13,17 +14,66 @@ namespace {
 // element-wise, so the result does not depend on the thread count).
 constexpr int64_t kParallelNumel = 1 << 15;
 
-// body(i) for i in [0, n), by all OpenMP threads when n is large. The serial case is a plain
-// loop rather than `omp parallel if (false)`: libgomp allocates and frees a one-thread team for
-// every parallel region that runs on one thread, and a training step must not allocate.
+// body(lo, hi) over a split of [0, n): one call when n is small or there is one thread, else
+// one contiguous chunk per OpenMP thread. The serial case does not enter a parallel region at
+// all: libgomp allocates and frees a one-thread team for every region that runs on one thread,
+// and a training step must not allocate. The kernels below take raw pointers so that the
+// compiler vectorises them (a lambda's by-reference captures would be reloaded per element).
 template <class F>
-inline void parallel_for(int64_t n, F&& body) {
-  if (n >= kParallelNumel && omp_get_max_threads() > 1) {
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < n; ++i) body(i);
-  } else {
-    for (int64_t i = 0; i < n; ++i) body(i);
+inline void parallel_range(int64_t n, F&& body) {
+  const int threads = omp_get_max_threads();
+  if (n < kParallelNumel || threads <= 1) {
+    body(int64_t{0}, n);
+    return;
   }
+#pragma omp parallel num_threads(threads)
+  {
+    const int64_t nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const int64_t chunk = (n + nt - 1) / nt;
+    const int64_t lo = std::min(n, t * chunk), hi = std::min(n, lo + chunk);
+    if (lo < hi) body(lo, hi);
+  }
+}
+
+template <class T>
+void sgd_plain_kernel(T* __restrict w, const T* __restrict g, int64_t lo, int64_t hi, T lr, T wd) {
+  for (int64_t i = lo; i < hi; ++i) w[i] -= lr * (g[i] + wd * w[i]);
+}
+
+template <class T>
+void sgd_momentum_kernel(T* __restrict w, const T* __restrict g, T* __restrict b, int64_t lo,
+                         int64_t hi, T lr, T wd, T mu, T damp, bool first, bool nesterov) {
+  for (int64_t i = lo; i < hi; ++i) {
+    const T gi = g[i] + wd * w[i];
+    const T bi = first ? gi : mu * b[i] + damp * gi;
+    b[i] = bi;
+    w[i] -= lr * (nesterov ? gi + mu * bi : bi);
+  }
+}
+
+template <class T>
+struct AdamScalars {
+  T shrink, l2, b1, one_m_b1, b2, one_m_b2, step_size, inv_sqrt_bc2, eps;
+};
+
+// One fused pass: decoupled shrink, L2, both moments, bias-corrected update.
+template <class T>
+void adam_kernel(T* __restrict w, const T* __restrict g, T* __restrict m, T* __restrict v,
+                 int64_t lo, int64_t hi, const AdamScalars<T> c) {
+  for (int64_t i = lo; i < hi; ++i) {
+    const T wi = w[i] * c.shrink;
+    const T gi = g[i] + c.l2 * wi;
+    const T mi = c.b1 * m[i] + c.one_m_b1 * gi;
+    const T vi = c.b2 * v[i] + c.one_m_b2 * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    w[i] = wi - c.step_size * mi / (std::sqrt(vi) * c.inv_sqrt_bc2 + c.eps);
+  }
+}
+
+template <class T>
+void ema_kernel(T* __restrict e, const T* __restrict w, int64_t lo, int64_t hi, T a, T b) {
+  for (int64_t i = lo; i < hi; ++i) e[i] = a * e[i] + b * w[i];
 }
 
 template <class T>
@@ -79,15 +129,12 @@ void SGD<T>::step() {
     const T* g = p->grad.data();
     const int64_t n = p->value.numel();
     if (momentum_.empty()) {
-      parallel_for(n, [&](int64_t i) { w[i] -= lr * (g[i] + wd * w[i]); });
+      parallel_range(n, [&](int64_t lo, int64_t hi) { sgd_plain_kernel(w, g, lo, hi, lr, wd); });
       continue;
     }
     T* b = momentum_[k].data();
-    parallel_for(n, [&](int64_t i) {
-      const T gi = g[i] + wd * w[i];
-      const T bi = first ? gi : mu * b[i] + damp * gi;
-      b[i] = bi;
-      w[i] -= lr * (nesterov ? gi + mu * bi : bi);
+    parallel_range(n, [&](int64_t lo, int64_t hi) {
+      sgd_momentum_kernel(w, g, b, lo, hi, lr, wd, mu, damp, first, nesterov);
     });
   }
   ++this->step_;
@@ -132,6 +179,7 @@ void Adam<T>::step() {
   const T eps = static_cast<T>(opt_.eps);
   const T l2 = decoupled_ ? T(0) : static_cast<T>(opt_.weight_decay);
   const T shrink = decoupled_ ? static_cast<T>(1.0 - opt_.lr * opt_.weight_decay) : T(1);
+  const AdamScalars<T> c{shrink, l2, b1, one_m_b1, b2, one_m_b2, step_size, inv_sqrt_bc2, eps};
   for (size_t k = 0; k < this->params_.size(); ++k) {
     ad::Param<T>* p = this->params_[k];
     T* w = p->value.data();
@@ -139,15 +187,7 @@ void Adam<T>::step() {
     T* m = m_[k].data();
     T* v = v_[k].data();
     const int64_t n = p->value.numel();
-    parallel_for(n, [&](int64_t i) {
-      const T wi = w[i] * shrink;
-      const T gi = g[i] + l2 * wi;
-      const T mi = b1 * m[i] + one_m_b1 * gi;
-      const T vi = b2 * v[i] + one_m_b2 * gi * gi;
-      m[i] = mi;
-      v[i] = vi;
-      w[i] = wi - step_size * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
-    });
+    parallel_range(n, [&](int64_t lo, int64_t hi) { adam_kernel(w, g, m, v, lo, hi, c); });
   }
   ++this->step_;
 }
@@ -245,7 +285,7 @@ void EMA<T>::update() {
     T* e = shadow_[k].data();
     const T* w = params_[k]->value.data();
     const int64_t n = shadow_[k].numel();
-    parallel_for(n, [&](int64_t i) { e[i] = a * e[i] + b * w[i]; });
+    parallel_range(n, [&](int64_t lo, int64_t hi) { ema_kernel(e, w, lo, hi, a, b); });
   }
   ++updates_;
 }
