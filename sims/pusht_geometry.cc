@@ -44,6 +44,10 @@ Polygon polygon_of(const Pose& p) {
 }  // namespace
 
 double overlap(const Pose& a, const Pose& b) {
+  // Every point of a T lies within 76.5 px of its centre of gravity: far apart, no overlap.
+  const double dx = (a.u - std::sin(a.theta) * kCogY) - (b.u - std::sin(b.theta) * kCogY);
+  const double dy = (a.v + std::cos(a.theta) * kCogY) - (b.v + std::cos(b.theta) * kCogY);
+  if (dx * dx + dy * dy > 154.0 * 154.0) return 0.0;
   const Polygon pa = polygon_of(a), pb = polygon_of(b);
   MultiPolygon inter;
   bg::intersection(pa, pb, inter);
