@@ -20,11 +20,15 @@ template <class T>
 inline Node<T>* input(Tape<T>& t, const Node<T>& n, int j) {
   return n.in[j] >= 0 ? &t.node(n.in[j]) : nullptr;
 }
-// Gradient of input j if it must be accumulated into, else nullptr.
+// Gradient of input j, ready for +=, if it requires grad; else nullptr.
 template <class T>
 inline T* grad_of(Tape<T>& t, const Node<T>& n, int j) {
-  Node<T>* x = input(t, n, j);
-  return (x && x->requires_grad) ? x->grad : nullptr;
+  return n.in[j] >= 0 ? t.grad_accum(n.in[j]) : nullptr;
+}
+// Gradient of input j for a GEMM (beta set to 0 on the first contribution); else nullptr.
+template <class T>
+inline T* grad_gemm_of(Tape<T>& t, const Node<T>& n, int j, T* beta) {
+  return n.in[j] >= 0 ? t.grad_gemm(n.in[j], beta) : nullptr;
 }
 
 [[noreturn]] void fail(const std::string& who, const std::string& what);

@@ -10,6 +10,7 @@
 namespace symflow::ad {
 
 using detail::fail;
+using detail::grad_gemm_of;
 using detail::grad_of;
 using detail::input;
 
@@ -18,29 +19,30 @@ using detail::input;
 
 namespace {
 
-// C (M, N) += op(A) op(B) for stored A (M, K) or (K, M) and B (K, N) or (N, K); and the two
-// gradients. Shared by matmul and bmm (one batch at a time).
+// The two gradients of C (M, N) = op(A) op(B) for stored A (M, K) or (K, M) and B (K, N) or
+// (N, K): dA = beta_a dA + ..., dB = beta_b dB + ... (beta 0 on a gradient's first
+// contribution). Shared by matmul and bmm (one batch at a time).
 template <class T>
 void matmul_backward_one(bool ta, bool tb, int64_t M, int64_t N, int64_t K, const T* A, const T* B,
-                         const T* dC, T* dA, T* dB) {
+                         const T* dC, T* dA, T beta_a, T* dB, T beta_b) {
   const int64_t lda = ta ? M : K, ldb = tb ? K : N;
   // Forward: C = op(A) op(B).
   if (dA) {
     if (!ta) {
       // dA (M, K) += dC op(B)^T.
-      gemm<T>(false, !tb, M, K, N, T(1), dC, N, B, ldb, T(1), dA, K);
+      gemm<T>(false, !tb, M, K, N, T(1), dC, N, B, ldb, beta_a, dA, K);
     } else {
       // dA stored (K, M) += op(B) dC^T.
-      gemm<T>(tb, true, K, M, N, T(1), B, ldb, dC, N, T(1), dA, M);
+      gemm<T>(tb, true, K, M, N, T(1), B, ldb, dC, N, beta_a, dA, M);
     }
   }
   if (dB) {
     if (!tb) {
       // dB (K, N) += op(A)^T dC.
-      gemm<T>(!ta, false, K, N, M, T(1), A, lda, dC, N, T(1), dB, N);
+      gemm<T>(!ta, false, K, N, M, T(1), A, lda, dC, N, beta_b, dB, N);
     } else {
       // dB stored (N, K) += dC^T op(A).
-      gemm<T>(true, ta, N, K, M, T(1), dC, N, A, lda, T(1), dB, K);
+      gemm<T>(true, ta, N, K, M, T(1), dC, N, A, lda, beta_b, dB, K);
     }
   }
 }
@@ -74,8 +76,11 @@ Var<T> matmul(Var<T> a, Var<T> b, bool trans_a, bool trans_b) {
 template <class T>
 void detail::bw_matmul(Tape<T>& t, const Node<T>& n) {
   const int64_t M = n.i[2], K = n.i[3], N = n.shape[1];
+  T ba = 1, bb = 1;
+  T* dA = grad_gemm_of(t, n, 0, &ba);
+  T* dB = grad_gemm_of(t, n, 1, &bb);
   matmul_backward_one<T>(n.i[0], n.i[1], M, N, K, input(t, n, 0)->value, input(t, n, 1)->value,
-                         n.grad, grad_of(t, n, 0), grad_of(t, n, 1));
+                         n.grad, dA, ba, dB, bb);
 }
 
 // ---- bmm ----------------------------------------------------------------------------------------
@@ -111,12 +116,14 @@ void detail::bw_bmm(Tape<T>& t, const Node<T>& n) {
   const int64_t B = n.shape[0], M = n.i[2], K = n.i[3], N = n.shape[2];
   const T* A = input(t, n, 0)->value;
   const T* Bm = input(t, n, 1)->value;
-  T* dA = grad_of(t, n, 0);
-  T* dB = grad_of(t, n, 1);
+  T ba = 1, bb = 1;
+  T* dA = grad_gemm_of(t, n, 0, &ba);
+  T* dB = grad_gemm_of(t, n, 1, &bb);
+  // Batches write disjoint slices, so the same beta applies to each.
   for (int64_t p = 0; p < B; ++p)
     matmul_backward_one<T>(n.i[0], n.i[1], M, N, K, A + p * M * K, Bm + p * K * N,
-                           n.grad + p * M * N, dA ? dA + p * M * K : nullptr,
-                           dB ? dB + p * K * N : nullptr);
+                           n.grad + p * M * N, dA ? dA + p * M * K : nullptr, ba,
+                           dB ? dB + p * K * N : nullptr, bb);
 }
 
 // ---- linear ------------------------------------------------------------------------------------
@@ -182,8 +189,9 @@ void detail::bw_linear(Tape<T>& t, const Node<T>& n) {
   const int64_t R = n.i[0], in = n.i[1], out = n.shape[n.shape.rank - 1];
   const T* x = input(t, n, 0)->value;
   const T* W = input(t, n, 1)->value;
-  T* dx = grad_of(t, n, 0);
-  T* dW = grad_of(t, n, 1);
+  T bx = 1, bw = 1;
+  T* dx = grad_gemm_of(t, n, 0, &bx);
+  T* dW = grad_gemm_of(t, n, 1, &bw);
   T* db = n.in[2] >= 0 ? grad_of(t, n, 2) : nullptr;
   // Forward: y = act(z), z = x W^T + b. dz = dy * act'(z).
   const T* dz = n.grad;
@@ -217,9 +225,9 @@ void detail::bw_linear(Tape<T>& t, const Node<T>& n) {
       }
     }
   }
-  // dx (R, in) += dz W ; dW (out, in) += dz^T x.
-  if (dx) gemm<T>(false, false, R, in, out, T(1), dz, out, W, in, T(1), dx, in);
-  if (dW) gemm<T>(true, false, out, in, R, T(1), dz, out, x, in, T(1), dW, in);
+  // dx (R, in) += dz W ; dW (out, in) += dz^T x (beta 0 when this is the first contribution).
+  if (dx) gemm<T>(false, false, R, in, out, T(1), dz, out, W, in, bx, dx, in);
+  if (dW) gemm<T>(true, false, out, in, R, T(1), dz, out, x, in, bw, dW, in);
 }
 
 #define SYMFLOW_INSTANTIATE(T)                                  \

@@ -166,12 +166,13 @@ void detail::bw_concat(Tape<T>& t, const Node<T>& n) {
   const int64_t row = n.shape.dim[axis] * inner;
   int64_t off = 0;
   for (int64_t k = 0; k < n.list_len; ++k) {
-    Node<T>& x = t.node(t.list(n.list)[k]);
-    const int64_t len = x.shape.dim[axis] * inner;
-    if (x.requires_grad)
+    const int32_t id = t.list(n.list)[k];
+    const int64_t len = t.node(id).shape.dim[axis] * inner;
+    T* dx = t.grad_accum(id);
+    if (dx)
       for (int64_t o = 0; o < outer; ++o) {
         const T* g = n.grad + o * row + off;
-        T* d = x.grad + o * len;
+        T* d = dx + o * len;
         for (int64_t i = 0; i < len; ++i) d[i] += g[i];
       }
     off += len;

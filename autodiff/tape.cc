@@ -167,6 +167,7 @@ Var<T> Tape<T>::record(Op op, Shape shape, std::initializer_list<Var<T>> inputs,
     n.grad = arena_.alloc(numel);
     n.zero_grad = true;
   }
+  n.grad_owner = static_cast<int32_t>(nodes_.size());
   if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
   nodes_.push_back(n);
   return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
@@ -182,7 +183,8 @@ Var<T> Tape<T>::record_alias(Op op, Shape shape, Var<T> of, const char* who) {
   n.requires_grad = nodes_[of.id].requires_grad;
   n.value = nodes_[of.id].value;
   n.grad = nodes_[of.id].grad;
-  n.zero_grad = false;  // the aliased node's buffer is zeroed (or owned) by that node
+  n.zero_grad = false;  // the aliased node's buffer is initialised (or owned) by that node
+  n.grad_owner = nodes_[of.id].grad_owner;
   if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
   nodes_.push_back(n);
   return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
@@ -208,6 +210,7 @@ Var<T> Tape<T>::input(const T* data, Shape shape, bool requires_grad) {
     n.grad = arena_.alloc(shape.numel());
     n.zero_grad = true;
   }
+  n.grad_owner = static_cast<int32_t>(nodes_.size());
   if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
   nodes_.push_back(n);
   return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
@@ -251,6 +254,7 @@ Var<T> Tape<T>::param(Param<T>& p) {
   n.requires_grad = grad_enabled_;
   n.grad = grad_enabled_ ? p.grad.data() : nullptr;
   n.zero_grad = false;  // Param::grad accumulates across backward() calls
+  n.grad_owner = static_cast<int32_t>(nodes_.size());
   if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
   nodes_.push_back(n);
   return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
@@ -339,12 +343,43 @@ void Tape<T>::backward(Var<T> out, const T* seed) {
         if (nodes_[id].requires_grad) live_[id] = 1;
       }
   }
-  for (int32_t i = 0; i <= last; ++i) {
-    Node<T>& n = nodes_[i];
-    if (live_[i] && n.zero_grad) std::memset(n.grad, 0, sizeof(T) * n.shape.numel());
+  // Gradient buffers become valid lazily (grad_accum / grad_gemm); params already hold their
+  // accumulated gradient.
+  if (ready_.size() < nodes_.size()) {
+    if (ready_.capacity() < nodes_.size()) ++heap_growths_;
+    ready_.resize(nodes_.size());
   }
-  for (int64_t e = 0; e < root.shape.numel(); ++e) root.grad[e] += seed[e];
+  for (int32_t i = 0; i < size(); ++i) ready_[i] = nodes_[i].op == Op::kParam;
+  T* g = grad_accum(last);
+  for (int64_t e = 0; e < root.shape.numel(); ++e) g[e] += seed[e];
   run_backward_from(last);
+  // Nodes that require grad but received nothing (not on a path to the output): zero.
+  for (int32_t i = 0; i < size(); ++i) {
+    const Node<T>& n = nodes_[i];
+    if (n.requires_grad && n.grad_owner == i && !ready_[i]) grad_accum(i);
+  }
+}
+
+template <class T>
+T* Tape<T>::grad_accum(int32_t id) {
+  Node<T>& n = nodes_[id];
+  if (!n.requires_grad) return nullptr;
+  const int32_t owner = n.grad_owner;
+  if (!ready_[owner]) {
+    std::memset(nodes_[owner].grad, 0, sizeof(T) * nodes_[owner].shape.numel());
+    ready_[owner] = 1;
+  }
+  return n.grad;
+}
+
+template <class T>
+T* Tape<T>::grad_gemm(int32_t id, T* beta) {
+  Node<T>& n = nodes_[id];
+  if (!n.requires_grad) return nullptr;
+  const int32_t owner = n.grad_owner;
+  *beta = ready_[owner] ? T(1) : T(0);
+  ready_[owner] = 1;
+  return n.grad;
 }
 
 template <class T>
@@ -435,6 +470,8 @@ void Tape<T>::run_backward_from(int32_t last) {
         bw_mse(*this, n);
         break;
       case Op::kCustom:
+        for (int j = 0; j < 4; ++j)
+          if (n.in[j] >= 0) grad_accum(n.in[j]);  // custom kernels may += directly
         n.custom(*this, i, n.ctx);
         break;
     }

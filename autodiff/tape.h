@@ -21,7 +21,11 @@
 //    path to the seeded output, so inputs and constants cost nothing.
 //  - A param leaf points at Param::value (no copy) and its gradient buffer IS Param::grad, so
 //    backward() accumulates (+=) straight into it; zeroing it is the optimiser's job.
-//  - Every other gradient buffer is zeroed at the start of each backward() call.
+//  - Every other gradient buffer is initialised lazily during backward(): the first kernel that
+//    contributes to it either writes it outright (GEMMs with beta = 0) or zeroes it just before
+//    accumulating (grad_accum), so no separate zeroing pass over all gradients is made. After
+//    backward() returns, every grad-requiring node's buffer holds its gradient (zero if nothing
+//    reached it).
 #pragma once
 
 #include <cstdint>
@@ -139,6 +143,7 @@ struct Node {
   int64_t list_len = 0;              // its length
   CustomBackwardFn<T> custom = nullptr;
   void* ctx = nullptr;
+  int32_t grad_owner = -1;  // node whose gradient buffer this is (differs for aliases)
 };
 
 // Bump allocator for values, gradients and saved intermediates. Blocks are never moved while
@@ -302,6 +307,13 @@ class Tape {
   // Copies n int32 values into the list store; returns the offset.
   int64_t push_list(const int32_t* data, int64_t n);
   const int32_t* list(int64_t offset) const { return lists_.data() + offset; }
+  // During backward(): the gradient of node id, ready for += (zeroed on first use in this
+  // backward pass); nullptr if the node does not require grad. Custom backward functions may
+  // use node(id).grad of their inputs directly: those are made ready before the call.
+  T* grad_accum(int32_t id);
+  // During backward(): the gradient of node id for a GEMM that adds into it; *beta is set to 0
+  // if this is the first contribution (the GEMM overwrites), else 1. nullptr if not required.
+  T* grad_gemm(int32_t id, T* beta);
   // Throws std::invalid_argument naming `who` unless v is a valid Var of this tape.
   void check(Var<T> v, const char* who) const;
 
@@ -310,7 +322,8 @@ class Tape {
   std::vector<Node<T>> nodes_;
   Arena<T> arena_;
   std::vector<int32_t> lists_;
-  std::vector<uint8_t> live_;  // backward(): 1 for nodes on a path to the seeded output
+  std::vector<uint8_t> live_;   // backward(): 1 for nodes on a path to the seeded output
+  std::vector<uint8_t> ready_;  // backward(): 1 once a gradient buffer holds valid data
   bool grad_enabled_ = true;
   int64_t heap_growths_ = 0;
 };

@@ -6,7 +6,7 @@
 //      (token embedding and head included as plain linears)
 //   W4 74 -> 256 -> 256 -> 256 -> 32, SiLU, batch 64
 //
-// Usage: bench_autodiff_step [steps=200] [norm=layer|rms]
+// Usage: bench_autodiff_step [steps=200] [norm=layer|rms] [only=W1,W3]
 // Prints one line per workload: median, p25, p75 ms per step over `steps` steps after 20 warm-up
 // steps (oneDNN JIT-compiles each new GEMM shape on first use). Threads: OMP_NUM_THREADS.
 #include <omp.h>
@@ -93,7 +93,10 @@ double median_ms(std::vector<double> v, double* p25, double* p75) {
   return v[v.size() / 2];
 }
 
+std::string g_only;  // run only the workloads whose name is in this list (empty: all)
+
 void run(const char* name, int steps, const std::function<void(Tape<float>&)>& step) {
+  if (!g_only.empty() && g_only.find(name) == std::string::npos) return;
   Tape<float> t;
   for (int s = 0; s < 20; ++s) {
     t.clear();
@@ -125,6 +128,7 @@ void run(const char* name, int steps, const std::function<void(Tape<float>&)>& s
 int main(int argc, char** argv) {
   const int steps = argc > 1 ? std::atoi(argv[1]) : 200;
   const bool rms = argc > 2 && std::string(argv[2]) == "rms";
+  if (argc > 3) g_only = argv[3];
   std::printf("threads=%d steps=%d norm=%s\n", omp_get_max_threads(), steps, rms ? "rms" : "layer");
 
   auto mlp_workload = [&](const char* name, std::vector<int64_t> sizes, int64_t B) {

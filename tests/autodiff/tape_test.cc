@@ -119,6 +119,49 @@ TEST(Tape, ShapeErrorsNameOpAndShapes) {
   EXPECT_THROW(add(t.input(a), other.input(a)), std::invalid_argument);
 }
 
+TEST(Tape, LazyGradientInitialisationEdgeCases) {
+  // One input feeding two linears (first dX GEMM overwrites, the second accumulates), a matmul
+  // of a tensor with itself, a reshape alias, and a branch that does not reach the loss.
+  Param<double> W1("W1", {3, 4}), W2("W2", {2, 4});
+  randomize(W1, 1);
+  randomize(W2, 2);
+  Tensor<double> xv({5, 4});
+  randomize(xv, 3);
+  Tape<double> t;
+  Var<double> x = t.input(xv, /*requires_grad=*/true);
+  Var<double> a = linear(x, t.param(W1), Var<double>{});
+  Var<double> b = linear(x, t.param(W2), Var<double>{});
+  Var<double> unused = scale(x, 5.0);  // requires grad, not on the path to the loss
+  Var<double> loss = add(sum(a), sum(b));
+  t.backward(loss);
+  // d/dx of sum(x W1^T) + sum(x W2^T) = column sums of W1 and W2, same for every row.
+  for (int64_t r = 0; r < 5; ++r)
+    for (int64_t c = 0; c < 4; ++c) {
+      double expect = 0;
+      for (int64_t o = 0; o < 3; ++o) expect += W1.value[o * 4 + c];
+      for (int64_t o = 0; o < 2; ++o) expect += W2.value[o * 4 + c];
+      EXPECT_NEAR(x.grad()[r * 4 + c], expect, 1e-12);
+    }
+  for (int64_t e = 0; e < unused.numel(); ++e) EXPECT_EQ(unused.grad()[e], 0.0);
+  // A second backward on the same tape recomputes (does not double) non-param gradients.
+  const double g0 = x.grad()[0];
+  t.backward(loss);
+  EXPECT_DOUBLE_EQ(x.grad()[0], g0);
+
+  Param<double> m("m", {3, 3});
+  randomize(m, 4);
+  {
+    GradCheckResult r = gradcheck(
+        [&](Tape<double>& tt) {
+          Var<double> v = tt.param(m);
+          Var<double> r2 = reshape(v, {9});
+          return add(sum(matmul(v, v, false, true)), sum(square(r2)));
+        },
+        {&m});
+    EXPECT_TRUE(r.passed()) << r.summary();
+  }
+}
+
 // Records one training step of a small MLP; returns the loss.
 float mlp_step(Tape<float>& t, Param<float>& W1, Param<float>& b1, Param<float>& W2,
                Param<float>& b2, const Tensor<float>& x, const Tensor<float>& y) {
