@@ -115,6 +115,8 @@ class PushTEnv final : public Env {
   double coverage() const { return pusht::coverage(block_pose()); }
   // Agent positions since reset (reset point first); restore() starts a new trail.
   const std::vector<std::array<double, 2>>& trail() const { return trail_; }
+  // Whether render() draws the trail (default true).
+  void set_draw_trail(bool on) { draw_trail_ = on; }
 
  private:
   void build_world(const std::vector<double>& state);
@@ -127,6 +129,7 @@ class PushTEnv final : public Env {
   b2Body* agent_ = nullptr;
   b2Body* block_ = nullptr;
   std::vector<std::array<double, 2>> trail_;
+  bool draw_trail_ = true;
 };
 
 // The scripted expert (sims/pusht_expert.cc): a phase machine over pushes in the block's frame.

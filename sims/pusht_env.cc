@@ -294,6 +294,7 @@ std::unique_ptr<Env> PushTEnv::clone() const {
   e->restore(snapshot());
   e->config_ = config_;
   e->trail_ = trail_;
+  e->draw_trail_ = draw_trail_;
   return e;
 }
 

@@ -70,7 +70,7 @@ Image PushTEnv::render(int width, int height) const {
   cairo_fill(cr);
 
   // Agent trail, then the disc.
-  if (trail_.size() > 1) {
+  if (draw_trail_ && trail_.size() > 1) {
     cairo_move_to(cr, trail_[0][0] + kGoalCentre, trail_[0][1] + kGoalCentre);
     for (size_t i = 1; i < trail_.size(); ++i)
       cairo_line_to(cr, trail_[i][0] + kGoalCentre, trail_[i][1] + kGoalCentre);
