@@ -96,6 +96,7 @@ void WholeBodyController::update(double dt, double* ctrl) {
 
   Mat J;
   Eigen::Matrix<double, 12, 1> e;
+  double emax = 0;  // largest uncapped pose error of the two hands (m, + 0.1 m per rad)
   double* jp = jac_.data();
   double* jr = jac_.data() + 3 * m_->nv;
   for (int h = 0; h < 2; ++h) {
@@ -117,6 +118,7 @@ void WholeBodyController::update(double dt, double* ctrl) {
     const double np = std::sqrt(ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2]);
     const double nw = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     last_err_[h] = np;
+    emax = std::max(emax, np + 0.1 * nw);
     const double sp = np > opt_.max_lin_speed * dt ? opt_.max_lin_speed * dt / np : 1.0;
     const double sw = nw > opt_.max_ang_speed * dt ? opt_.max_ang_speed * dt / nw : 1.0;
     for (int r = 0; r < 3; ++r) {
@@ -135,7 +137,13 @@ void WholeBodyController::update(double dt, double* ctrl) {
     const double qn = k == 3 ? opt_.nominal_lift : nom[(k - 4) % 7];
     post(k) = opt_.posture_gain * dt * (qn - q_des_[ik_joint(k)]);
   }
-  if (!opt_.base_enabled) J.leftCols<3>().setZero();
+  // The base joins in only while a hand target is out of the arms' reach (the pose error of
+  // q_des above base_deadband). Without this, any residual error (a joint limit, an
+  // infeasible orientation) would move the base a little every control step and, as the
+  // targets are given in the base frame, it would creep forever.
+  double base_gain = std::clamp((emax - opt_.base_deadband) / opt_.base_deadband, 0.0, 1.0);
+  if (!opt_.base_enabled) base_gain = 0;
+  J.leftCols<3>() *= base_gain;
 
   // Solve, then fix joints that would cross a limit at the limit and solve again (twice).
   std::array<bool, kIkJoints> fixed{};
@@ -165,7 +173,7 @@ void WholeBodyController::update(double dt, double* ctrl) {
       if (fixed[k]) continue;
       dq(k) = sol(k);
       const int j = ik_joint(k);
-      if (k < 3 && !opt_.base_enabled) dq(k) = 0;
+      if (k < 3) dq(k) *= base_gain;
       if (m_->jnt_limited[j]) {
         const double lo = m_->jnt_range[2 * j], hi = m_->jnt_range[2 * j + 1];
         if (q_des_[j] + dq(k) > hi) dq(k) = hi - q_des_[j], fixed[k] = true, changed = true;

@@ -38,9 +38,10 @@ inline constexpr std::array<double, 7> kNominalArmDown = {0.0, -0.3, 0.0, 1.9, 0
 
 struct ControllerOptions {
   double damping = 1e-4;           // λ² on every joint
-  double base_cost = 3.0;          // extra λ² on base x and y (m² per m² of error)
-  double base_yaw_cost = 3.0;      // extra λ² on the base yaw
+  double base_cost = 0.3;          // extra λ² on base x and y (m² per m² of error)
+  double base_yaw_cost = 0.3;      // extra λ² on the base yaw
   bool base_enabled = true;        // false: base x, y, yaw stay where reset() put them
+  double base_deadband = 0.01;     // pose error (m) below which the base does not move
   double rot_weight = 0.3;         // weight of the orientation rows (m per rad)
   double posture_gain = 0.5;       // β: posture error corrected per second, in the null space
   double max_lin_speed = 0.6;      // tool-centre target speed cap (m/s)

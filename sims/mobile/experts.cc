@@ -260,6 +260,7 @@ class CabinetExpert : public ScriptedExpert {
     const auto& hh = CabinetSpec::handle_from_hinge;
     return std::atan2(o[21] - o[24], o[20] - o[23]) - std::atan2(hh[1], hh[0]);
   }
+  bool replan(int phase) const override { return phase <= 1; }
   bool plan(int phase, const double* o, Phase& ph) override {
     const Vec3 handle(o[20], o[21], o[22]);
     const double yaw = door_yaw(o);
@@ -309,11 +310,15 @@ class CabinetExpert : public ScriptedExpert {
 class ReachExpert : public ScriptedExpert {
  protected:
   void seeded() override {
+    have_start_ = false;
     duration_ = U(1.8, 3.0);
     for (double& v : via_) v = U(-0.04, 0.04);
   }
+  bool replan(int /*phase*/) const override { return true; }  // targets are fixed in the world
   bool plan(int phase, const double* o, Phase& ph) override {
     if (phase > 1) return false;
+    if (!have_start_)
+      for (int h = 0; h < 2; ++h) start_[h] = cmd_[h].p, have_start_ = true;
     for (int h = 0; h < 2; ++h) {
       ph.goal[h].p = Vec3(o[20 + 3 * h], o[21 + 3 * h], o[22 + 3 * h]);
       ph.goal[h].R = tool_frame(Vec3::UnitX());
@@ -330,6 +335,8 @@ class ReachExpert : public ScriptedExpert {
  private:
   double duration_ = 2;
   double via_[6] = {};
+  Vec3 start_[2];  // hand positions when the episode started (for the via point)
+  bool have_start_ = false;
 };
 
 // ---------------------------------------------------------------------------------------------

@@ -230,7 +230,7 @@ std::vector<double> MobileEnv::snapshot() const {
 void MobileEnv::restore(const std::vector<double>& st) {
   const mjModel* m = model_.get();
   const size_t n =
-      kHeader + m->nq + 2 * m->nv + m->na + m->nu + m->nv + kRobotJoints + task_state_.size();
+      kHeader + m->nq + m->nv + m->na + m->nu + m->nv + kRobotJoints + task_state_.size();
   if (st.size() != n)
     throw std::invalid_argument("task '" + task_ + "' restore: state has " +
                                 std::to_string(st.size()) + " numbers, expected " +

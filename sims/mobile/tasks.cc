@@ -136,13 +136,18 @@ class CabinetEnv : public MobileEnv {
     const auto& hl = CabinetSpec::hinge_local;
     const auto& hh = CabinetSpec::handle_from_hinge;
     const std::string wood = "\" rgba=\"0.7 0.7 0.65 1\"/>";
-    std::string s = "<body name=\"cabinet\" pos=\"0.9 -0.25 0\">";
-    s += "<geom type=\"box\" pos=\"0 0 0.2\" size=\"0.2 0.22 0.2" + wood;        // plinth
-    s += "<geom type=\"box\" pos=\"0.19 0 0.68\" size=\"0.01 0.22 0.28" + wood;  // back
-    s += "<geom type=\"box\" pos=\"0 0.21 0.68\" size=\"0.2 0.01 0.28" + wood;   // sides
-    s += "<geom type=\"box\" pos=\"0 -0.21 0.68\" size=\"0.2 0.01 0.28" + wood;
-    s += "<geom type=\"box\" pos=\"0 0 0.95\" size=\"0.2 0.22 0.01" + wood;  // top
-    s += "<geom type=\"box\" pos=\"0 0 0.41\" size=\"0.2 0.22 0.01" + wood;  // bottom
+    // Carcass: 0.4 deep, 0.44 wide, its compartment from 0.53 to 1.07 m; door centre at the
+    // hinge height.
+    const double zc = hl[2];
+    auto box = [&](double x, double y, double z, double sx, double sy, double sz) {
+      return "<geom type=\"box\" pos=\"" + vec3(x, y, z) + "\" size=\"" + vec3(sx, sy, sz) + wood;
+    };
+    std::string s = "<body name=\"cabinet\" pos=\"0.98 -0.25 0\">";
+    s += box(0, 0, 0.5 * (zc - 0.28), 0.2, 0.22, 0.5 * (zc - 0.28));  // plinth
+    s += box(0.19, 0, zc, 0.01, 0.22, 0.28);                          // back
+    s += box(0, 0.21, zc, 0.2, 0.01, 0.28);                           // sides
+    s += box(0, -0.21, zc, 0.2, 0.01, 0.28);
+    s += box(0, 0, zc + 0.27, 0.2, 0.22, 0.01);  // top
     s += "<body name=\"door\" pos=\"" + vec3(hl[0], hl[1], hl[2]) + "\">";
     s += "<joint name=\"door\" type=\"hinge\" axis=\"0 0 1\" limited=\"true\" range=\"0 2.0\" "
          "damping=\"0.5\" frictionloss=\"0.1\"/>";
@@ -183,7 +188,7 @@ class CabinetEnv : public MobileEnv {
   }
   void sample(std::mt19937_64& rng) override {
     const double dp = wide_ ? 0.08 : 0.03, dyaw = wide_ ? 0.25 : 0.1;
-    task_state_[0] = 0.9 + uniform(rng, -dp, dp);
+    task_state_[0] = 0.98 + uniform(rng, -dp, dp);
     task_state_[1] = -0.25 + uniform(rng, -dp, dp);
     task_state_[2] = uniform(rng, -dyaw, dyaw);
     task_state_[3] = 1;

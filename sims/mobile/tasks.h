@@ -31,7 +31,7 @@ struct BoxLiftSpec {
 struct CabinetSpec {
   // Hinge axis in the cabinet frame (front face towards -x); the handle's offset from the
   // hinge in the door frame. In e the hinge is on the cabinet's right (-y).
-  static constexpr double hinge_local[3] = {-0.215, -0.21, 0.68};
+  static constexpr double hinge_local[3] = {-0.215, -0.21, 0.8};
   static constexpr double handle_from_hinge[3] = {-0.065, 0.36, 0.0};
   static constexpr double handle_radius = 0.012;
   static constexpr double goal = 1.0;  // door angle (rad)

@@ -1,0 +1,184 @@
+// The mobile-manipulation tasks: reflections, mirrored resets, mirror check over expert
+// episodes, determinism, snapshot / restore, expert success, clear errors on bad states.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "sims/mobile/tasks.h"
+#include "sims/registry.h"
+
+namespace symflow::sims {
+namespace {
+
+struct Case {
+  const char* task;
+  const char* variant;
+};
+const Case kCases[] = {{"box_lift", ""}, {"cabinet_open", ""}, {"cabinet_open", "wide"},
+                       {"reach", ""},    {"reach", "wide"},    {"can_in_bowl", ""}};
+
+double mirror_deviation(const Env& e, const Env& g) {
+  std::vector<double> oe(e.obs_dim()), og(g.obs_dim()), m(e.obs_dim());
+  e.observe(oe.data());
+  g.observe(og.data());
+  e.obs_reflection().apply(oe.data(), m.data());
+  double d = 0;
+  for (int i = 0; i < e.obs_dim(); ++i) d = std::max(d, std::abs(m[i] - og[i]));
+  return d;
+}
+
+TEST(MobileEnv, NamesAndReflectionsAreConsistent) {
+  for (const Case& c : kCases) {
+    auto env = make_env(c.task, c.variant);
+    EXPECT_EQ(env->act_dim(), 20);
+    std::set<std::string> names(env->obs_names().begin(), env->obs_names().end());
+    EXPECT_EQ(static_cast<int>(names.size()), env->obs_dim()) << c.task;
+    const eq::SignedPerm ro = env->obs_reflection(), ra = env->act_reflection();
+    ro.validate(c.task);
+    ra.validate(c.task);
+    // An involution that is not the identity.
+    EXPECT_TRUE(ro.compose(ro) == eq::SignedPerm::identity(env->obs_dim())) << c.task;
+    EXPECT_TRUE(ra.compose(ra) == eq::SignedPerm::identity(20));
+    EXPECT_FALSE(ra == eq::SignedPerm::identity(20));
+    EXPECT_EQ(env->obs_names()[ro.perm[0]], "r_tcp_x");  // hands swap
+  }
+}
+
+TEST(MobileEnv, MirroredResetIsTheMirrorImage) {
+  for (const Case& c : kCases) {
+    auto e = make_env(c.task, c.variant), g = make_env(c.task, c.variant);
+    for (uint64_t seed : {1u, 2u}) {
+      e->reset(seed, Config::kE);
+      g->reset(seed, Config::kGr);
+      EXPECT_LT(mirror_deviation(*e, *g), 1e-12) << c.task;
+      // mirror_state of e's state is g's state.
+      const std::vector<double> ms = e->mirror_state(e->snapshot()), gs = g->snapshot();
+      ASSERT_EQ(ms.size(), gs.size());
+      double d = 0;
+      for (size_t i = 0; i < ms.size(); ++i) d = std::max(d, std::abs(ms[i] - gs[i]));
+      EXPECT_LT(d, 1e-12) << c.task;
+    }
+    // And g_r is not the same as e (the task is not already symmetric).
+    e->reset(1, Config::kE);
+    g->reset(1, Config::kE);
+    std::vector<double> a(e->obs_dim()), b(e->obs_dim());
+    e->observe(a.data());
+    g->reset(1, Config::kGr);
+    g->observe(b.data());
+    double diff = 0;
+    for (int i = 0; i < e->obs_dim(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]));
+    EXPECT_GT(diff, 0.05) << c.task;
+  }
+}
+
+// Runs the expert in e and in g_r side by side; returns the largest mirror deviation of the
+// observations and whether both succeeded.
+struct MirrorRun {
+  double deviation = 0;        // whole episode
+  double deviation_early = 0;  // first 1.5 s, before any hand reaches an object
+  bool success_e = false, success_g = false;
+};
+MirrorRun mirror_run(const std::string& task, const std::string& variant, uint64_t seed,
+                     int max_steps) {
+  auto e = make_env(task, variant), g = make_env(task, variant);
+  auto xe = make_expert(*e), xg = make_expert(*g);
+  e->reset(seed, Config::kE);
+  g->reset(seed, Config::kGr);
+  xe->reset(*e, seed);
+  xg->reset(*g, seed);
+  MirrorRun r;
+  std::vector<double> a(20), b(20);
+  for (int k = 0; k < std::min(max_steps, e->max_steps()); ++k) {
+    xe->act(*e, a.data());
+    xg->act(*g, b.data());
+    const StepResult se = e->step(a.data()), sg = g->step(b.data());
+    r.deviation = std::max(r.deviation, mirror_deviation(*e, *g));
+    if (k < 15) r.deviation_early = r.deviation;
+    r.success_e = r.success_e || se.success;
+    r.success_g = r.success_g || sg.success;
+    if (se.done && sg.done) break;
+  }
+  return r;
+}
+
+TEST(MobileEnv, ExpertEpisodesStayMirroredAndSucceed) {
+  // Newton solver: the mirrored episode follows the original to rounding (1e-14 typical);
+  // contact events (a box settling between the pads, a can dropped in the bowl) can amplify
+  // the rounding to about 1e-5, without growth afterwards.
+  const char* tasks[] = {"box_lift", "cabinet_open", "reach", "can_in_bowl"};
+  for (const char* t : tasks) {
+    for (uint64_t seed : {3u, 4u}) {
+      const MirrorRun r = mirror_run(t, "", seed, 1000);
+      // Tasks without free objects stay mirrored to rounding; a free object settling on the
+      // table at the start (box, can) already amplifies it (seen: 2e-5 on can_in_bowl seed 3).
+      const bool free_object = std::string(t) == "box_lift" || std::string(t) == "can_in_bowl";
+      EXPECT_LT(r.deviation_early, free_object ? 1e-4 : 1e-9) << t << " seed " << seed;
+      EXPECT_LT(r.deviation, 1e-3) << t << " seed " << seed;
+      EXPECT_TRUE(r.success_e) << t << " seed " << seed;
+      EXPECT_TRUE(r.success_g) << t << " seed " << seed;
+      std::printf("[ mirror ] %-13s seed %d: largest observation deviation %.3g\n", t,
+                  static_cast<int>(seed), r.deviation);
+    }
+  }
+}
+
+TEST(MobileEnv, SameSeedSameEpisodeAndRestoreReplays) {
+  auto a = make_env("box_lift"), b = make_env("box_lift");
+  auto xa = make_expert(*a), xb = make_expert(*b);
+  a->reset(9, Config::kE);
+  b->reset(9, Config::kE);
+  xa->reset(*a, 9);
+  xb->reset(*b, 9);
+  std::vector<double> act(20), oa(a->obs_dim()), ob(a->obs_dim());
+  std::vector<double> saved;
+  std::vector<std::vector<double>> acts;
+  for (int k = 0; k < 40; ++k) {
+    xa->act(*a, act.data());
+    a->step(act.data());
+    xb->act(*b, act.data());
+    b->step(act.data());
+    if (k == 24) saved = a->snapshot();
+    if (k > 24) acts.push_back(act);
+  }
+  a->observe(oa.data());
+  b->observe(ob.data());
+  EXPECT_EQ(oa, ob);  // bit-identical
+  // Restore the snapshot of step 25 and replay the same actions: the same observations.
+  auto c = a->clone();
+  c->restore(saved);
+  for (const auto& x : acts) c->step(x.data());
+  c->observe(ob.data());
+  EXPECT_EQ(oa, ob);
+  EXPECT_EQ(c->steps(), a->steps());
+}
+
+TEST(MobileEnv, BadStatesAndActionsAreClearErrors) {
+  auto env = make_env("cabinet_open");
+  env->reset(1, Config::kE);
+  std::vector<double> act(20, 0.0), s = env->snapshot();
+  act[0] = std::nan("");
+  try {
+    env->step(act.data());
+    FAIL() << "NaN action accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("l_cmd_tcp_x"), std::string::npos) << e.what();
+  }
+  s[4 + 5] = std::nan("");  // qpos[5] (after the 4-entry header)
+  env->restore(s);
+  std::fill(act.begin(), act.end(), 0.5);
+  try {
+    env->step(act.data());
+    FAIL() << "NaN state accepted";
+  } catch (const std::runtime_error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("cabinet_open"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("qpos[5]"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("control step"), std::string::npos) << msg;
+  }
+  EXPECT_THROW(env->restore(std::vector<double>(3, 0.0)), std::invalid_argument);
+  EXPECT_THROW(make_env("cabinet_open", "huge"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace symflow::sims
