@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <type_traits>
 
 #include "autodiff/act_math.h"
 #include "autodiff/kernels.h"
@@ -24,6 +25,135 @@ using detail::input;
 namespace {
 
 constexpr int64_t kParallelAttnWork = 1 << 14;  // Tq*Tk*(Dk+Dv)*B*H multiply-adds
+
+// Calls f(integral_constant<int, Dk>, integral_constant<int, Dv>) for the common head sizes
+// (compile-time sizes let the compiler keep a row of the output in registers), else with 0s.
+template <class F>
+void dispatch_head_dims(int64_t Dk, int64_t Dv, F&& f) {
+  using std::integral_constant;
+  if (Dk == Dv && Dk == 16) return f(integral_constant<int, 16>{}, integral_constant<int, 16>{});
+  if (Dk == Dv && Dk == 32) return f(integral_constant<int, 32>{}, integral_constant<int, 32>{});
+  if (Dk == Dv && Dk == 64) return f(integral_constant<int, 64>{}, integral_constant<int, 64>{});
+  f(integral_constant<int, 0>{}, integral_constant<int, 0>{});
+}
+
+// One (batch, head): q (Tq rows, stride ldq), k (Tk, ldq), v (Tk, ldv), o (Tq, ldv) already
+// offset to this head's columns; p (Tq, Tk) the probabilities; mask/keep (Tq, Tk) or null.
+// DK/DV > 0 fix the head sizes at compile time (0: use dk/dv).
+template <class T, int DK, int DV>
+void attention_forward_bh(const T* q, const T* k, const T* v, T* o, T* P, const T* mask,
+                          const int32_t* keep, int64_t Tq, int64_t Tk, int64_t dk, int64_t dv,
+                          int64_t ldq, int64_t ldv, T sc) {
+  const int64_t Dk = DK ? DK : dk, Dv = DV ? DV : dv;
+  for (int64_t i = 0; i < Tq; ++i) {
+    const T* qi = q + i * ldq;
+    T* p = P + i * Tk;
+    // Forward: S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
+    T mx = -std::numeric_limits<T>::infinity();
+    for (int64_t j = 0; j < Tk; ++j) {
+      if (keep && !keep[i * Tk + j]) {
+        p[j] = -std::numeric_limits<T>::infinity();
+        continue;
+      }
+      const T* kj = k + j * ldq;
+      T s = 0;
+#pragma omp simd reduction(+ : s)
+      for (int64_t d = 0; d < Dk; ++d) s += qi[d] * kj[d];
+      s *= sc;
+      if (mask) s += mask[i * Tk + j];
+      p[j] = s;
+      mx = std::max(mx, s);
+    }
+    T* oi = o + i * ldv;
+    if (mx == -std::numeric_limits<T>::infinity()) {  // nothing to attend to
+      for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
+      for (int64_t e = 0; e < Dv; ++e) oi[e] = T(0);
+      continue;
+    }
+    T sum = 0;
+#pragma omp simd reduction(+ : sum)
+    for (int64_t j = 0; j < Tk; ++j) {
+      p[j] = keep && !keep[i * Tk + j] ? T(0) : detail::exp_of(p[j] - mx);
+      sum += p[j];
+    }
+    const T inv = T(1) / sum;
+    for (int64_t j = 0; j < Tk; ++j) p[j] *= inv;
+    // O_i = sum_j P_ij v_j, accumulated in registers when DV is fixed.
+    if constexpr (DV > 0) {
+      T acc[DV] = {};
+      for (int64_t j = 0; j < Tk; ++j) {
+        const T pj = p[j];
+        const T* vj = v + j * ldv;
+        for (int e = 0; e < DV; ++e) acc[e] += pj * vj[e];
+      }
+      for (int e = 0; e < DV; ++e) oi[e] = acc[e];
+    } else {
+      for (int64_t e = 0; e < Dv; ++e) oi[e] = T(0);
+      for (int64_t j = 0; j < Tk; ++j) {
+        const T pj = p[j];
+        const T* vj = v + j * ldv;
+        for (int64_t e = 0; e < Dv; ++e) oi[e] += pj * vj[e];
+      }
+    }
+  }
+}
+
+// Backward of one (batch, head); pointers offset as in the forward; dq/dk/dv may be null.
+template <class T, int DK, int DV>
+void attention_backward_bh(const T* q, const T* k, const T* v, const T* P, const T* dO, T* dq,
+                           T* dk, T* dv, T* ds, int64_t Tq, int64_t Tk, int64_t dk_rt,
+                           int64_t dv_rt, int64_t ldq, int64_t ldv, T sc) {
+  const int64_t Dk = DK ? DK : dk_rt, Dv = DV ? DV : dv_rt;
+  for (int64_t i = 0; i < Tq; ++i) {
+    const T* p = P + i * Tk;
+    const T* doi = dO + i * ldv;
+    // dP_ij = dO_i . v_j ; dV_j += P_ij dO_i.
+    T dot = 0;
+    for (int64_t j = 0; j < Tk; ++j) {
+      const T* vj = v + j * ldv;
+      T s = 0;
+#pragma omp simd reduction(+ : s)
+      for (int64_t e = 0; e < Dv; ++e) s += doi[e] * vj[e];
+      ds[j] = s;
+      dot += p[j] * s;
+      if (dv && p[j] != T(0)) {
+        T* dvj = dv + j * ldv;
+        const T pj = p[j];
+        for (int64_t e = 0; e < Dv; ++e) dvj[e] += pj * doi[e];
+      }
+    }
+    // dS_ij = P_ij (dP_ij - sum_l P_il dP_il), times sc for the q.k products.
+    for (int64_t j = 0; j < Tk; ++j) ds[j] = sc * p[j] * (ds[j] - dot);
+    const T* qi = q + i * ldq;
+    // dK_j += dS_ij q_i.
+    if (dk)
+      for (int64_t j = 0; j < Tk; ++j) {
+        const T g = ds[j];
+        if (g == T(0)) continue;
+        T* dkj = dk + j * ldq;
+        for (int64_t d = 0; d < Dk; ++d) dkj[d] += g * qi[d];
+      }
+    // dQ_i += sum_j dS_ij k_j, in registers when DK is fixed.
+    if (dq) {
+      T* dqi = dq + i * ldq;
+      if constexpr (DK > 0) {
+        T acc[DK] = {};
+        for (int64_t j = 0; j < Tk; ++j) {
+          const T g = ds[j];
+          const T* kj = k + j * ldq;
+          for (int d = 0; d < DK; ++d) acc[d] += g * kj[d];
+        }
+        for (int d = 0; d < DK; ++d) dqi[d] += acc[d];
+      } else {
+        for (int64_t j = 0; j < Tk; ++j) {
+          const T g = ds[j];
+          const T* kj = k + j * ldq;
+          for (int64_t d = 0; d < Dk; ++d) dqi[d] += g * kj[d];
+        }
+      }
+    }
+  }
+}
 
 template <class T>
 Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
@@ -92,51 +222,19 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
   const T sc = static_cast<T>(n.s[0]);
   const int64_t ldq = H * Dk, ldv = H * Dv;
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
+  auto run = [&](auto dk_tag, auto dv_tag) {
+    constexpr int DK = decltype(dk_tag)::value, DV = decltype(dv_tag)::value;
 #pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-  for (int64_t bh = 0; bh < B * H; ++bh) {
-    const int64_t b = bh / H, h = bh % H;
-    const int64_t moff = batched ? b * Tq * Tk : 0;
-    for (int64_t i = 0; i < Tq; ++i) {
-      const T* qi = Q + (b * Tq + i) * ldq + h * Dk;
-      T* p = P + (bh * Tq + i) * Tk;
-      // Forward: S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
-      T mx = -std::numeric_limits<T>::infinity();
-      for (int64_t j = 0; j < Tk; ++j) {
-        if (keepv && !keepv[moff + i * Tk + j]) {
-          p[j] = -std::numeric_limits<T>::infinity();
-          continue;
-        }
-        const T* kj = K + (b * Tk + j) * ldq + h * Dk;
-        T s = 0;
-#pragma omp simd reduction(+ : s)
-        for (int64_t d = 0; d < Dk; ++d) s += qi[d] * kj[d];
-        s *= sc;
-        if (M) s += M[moff + i * Tk + j];
-        p[j] = s;
-        mx = std::max(mx, s);
-      }
-      T* oi = O + (b * Tq + i) * ldv + h * Dv;
-      for (int64_t e = 0; e < Dv; ++e) oi[e] = T(0);
-      if (mx == -std::numeric_limits<T>::infinity()) {  // nothing to attend to
-        for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
-        continue;
-      }
-      T sum = 0;
-#pragma omp simd reduction(+ : sum)
-      for (int64_t j = 0; j < Tk; ++j) {
-        p[j] = keepv && !keepv[moff + i * Tk + j] ? T(0) : detail::exp_of(p[j] - mx);
-        sum += p[j];
-      }
-      const T inv = T(1) / sum;
-      // O_i = sum_j P_ij v_j.
-      for (int64_t j = 0; j < Tk; ++j) {
-        p[j] *= inv;
-        const T pj = p[j];
-        const T* vj = V + (b * Tk + j) * ldv + h * Dv;
-        for (int64_t e = 0; e < Dv; ++e) oi[e] += pj * vj[e];
-      }
+    for (int64_t bh = 0; bh < B * H; ++bh) {
+      const int64_t b = bh / H, h = bh % H;
+      const int64_t moff = batched ? b * Tq * Tk : 0;
+      attention_forward_bh<T, DK, DV>(Q + b * Tq * ldq + h * Dk, K + b * Tk * ldq + h * Dk,
+                                      V + b * Tk * ldv + h * Dv, O + b * Tq * ldv + h * Dv,
+                                      P + bh * Tq * Tk, M ? M + moff : nullptr,
+                                      keepv ? keepv + moff : nullptr, Tq, Tk, Dk, Dv, ldq, ldv, sc);
     }
-  }
+  };
+  dispatch_head_dims(Dk, Dv, run);
   return y;
 }
 
@@ -179,45 +277,20 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
   const T sc = static_cast<T>(n.s[0]);
   T* dSbuf = t.scratch(B * H * Tk);  // one row of dS per (b, h)
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
+  auto run = [&](auto dk_tag, auto dv_tag) {
+    constexpr int DK = decltype(dk_tag)::value, DV = decltype(dv_tag)::value;
 #pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-  for (int64_t bh = 0; bh < B * H; ++bh) {
-    const int64_t b = bh / H, h = bh % H;
-    T* ds = dSbuf + bh * Tk;
-    for (int64_t i = 0; i < Tq; ++i) {
-      const T* p = P + (bh * Tq + i) * Tk;
-      const T* doi = dO + (b * Tq + i) * ldv + h * Dv;
-      // dP_ij = dO_i . v_j ; dV_j += P_ij dO_i.
-      T dot = 0;
-      for (int64_t j = 0; j < Tk; ++j) {
-        const T* vj = V + (b * Tk + j) * ldv + h * Dv;
-        T s = 0;
-#pragma omp simd reduction(+ : s)
-        for (int64_t e = 0; e < Dv; ++e) s += doi[e] * vj[e];
-        ds[j] = s;
-        dot += p[j] * s;
-        if (dV) {
-          T* dvj = dV + (b * Tk + j) * ldv + h * Dv;
-          const T pj = p[j];
-          for (int64_t e = 0; e < Dv; ++e) dvj[e] += pj * doi[e];
-        }
-      }
-      // dS_ij = P_ij (dP_ij - sum_l P_il dP_il), times sc for the q.k products.
-      for (int64_t j = 0; j < Tk; ++j) ds[j] = sc * p[j] * (ds[j] - dot);
-      const T* qi = Q + (b * Tq + i) * ldq + h * Dk;
-      T* dqi = dQ ? dQ + (b * Tq + i) * ldq + h * Dk : nullptr;
-      for (int64_t j = 0; j < Tk; ++j) {
-        const T g = ds[j];
-        if (g == T(0)) continue;
-        const T* kj = K + (b * Tk + j) * ldq + h * Dk;
-        if (dqi)
-          for (int64_t d = 0; d < Dk; ++d) dqi[d] += g * kj[d];
-        if (dK) {
-          T* dkj = dK + (b * Tk + j) * ldq + h * Dk;
-          for (int64_t d = 0; d < Dk; ++d) dkj[d] += g * qi[d];
-        }
-      }
+    for (int64_t bh = 0; bh < B * H; ++bh) {
+      const int64_t b = bh / H, h = bh % H;
+      const int64_t oq = b * Tq * ldq + h * Dk, ok = b * Tk * ldq + h * Dk;
+      const int64_t ov = b * Tk * ldv + h * Dv, oo = b * Tq * ldv + h * Dv;
+      attention_backward_bh<T, DK, DV>(Q + oq, K + ok, V + ov, P + bh * Tq * Tk, dO + oo,
+                                       dQ ? dQ + oq : nullptr, dK ? dK + ok : nullptr,
+                                       dV ? dV + ov : nullptr, dSbuf + bh * Tk, Tq, Tk, Dk, Dv, ldq,
+                                       ldv, sc);
     }
-  }
+  };
+  dispatch_head_dims(Dk, Dv, run);
 }
 
 #define SYMFLOW_INSTANTIATE(T)                                                                \

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "autodiff/gemm.h"
 #include "autodiff/gradcheck.h"
 #include "autodiff/ops.h"
 
@@ -96,7 +97,8 @@ double median_ms(std::vector<double> v, double* p25, double* p75) {
 std::string g_only;  // run only the workloads whose name is in this list (empty: all)
 
 void run(const char* name, int steps, const std::function<void(Tape<float>&)>& step) {
-  if (!g_only.empty() && g_only.find(name) == std::string::npos) return;
+  const std::string base = std::string(name).substr(0, 2);
+  if (!g_only.empty() && g_only.find(base) == std::string::npos) return;
   Tape<float> t;
   for (int s = 0; s < 20; ++s) {
     t.clear();
@@ -139,6 +141,31 @@ int main(int argc, char** argv) {
     run(name, steps, [&](Tape<float>& t) {
       Var<float> loss = mse(net(t, t.input(x)), t.constant(y));
       t.backward(loss);
+    });
+    if (!g_only.empty() && g_only.find(name) == std::string::npos) return;
+    // The same GEMMs alone (forward x W^T, dX = dZ W except for the first layer, dW = dZ^T X),
+    // timed in the same conditions: the step's floor on this machine right now.
+    std::vector<Tensor<float>> acts, grads;
+    for (int64_t s : sizes) {
+      acts.emplace_back(Shape{B, s}, 0.1f);
+      grads.emplace_back(Shape{B, s}, 0.1f);
+    }
+    std::vector<Tensor<float>> dW;
+    for (std::size_t k = 0; k + 1 < sizes.size(); ++k)
+      dW.emplace_back(Shape{sizes[k + 1], sizes[k]});
+    std::string gname = std::string(name) + "-gemm";
+    run(gname.c_str(), steps, [&](Tape<float>&) {
+      for (std::size_t k = 0; k + 1 < sizes.size(); ++k)
+        gemm<float>(false, true, B, sizes[k + 1], sizes[k], 1.f, acts[k].data(), sizes[k],
+                    net.layers[k]->W.value.data(), sizes[k], 0.f, acts[k + 1].data(), sizes[k + 1]);
+      for (std::size_t k = sizes.size() - 1; k-- > 0;) {
+        if (k > 0)
+          gemm<float>(false, false, B, sizes[k], sizes[k + 1], 1.f, grads[k + 1].data(),
+                      sizes[k + 1], net.layers[k]->W.value.data(), sizes[k], 0.f, grads[k].data(),
+                      sizes[k]);
+        gemm<float>(true, false, sizes[k + 1], sizes[k], B, 1.f, grads[k + 1].data(), sizes[k + 1],
+                    acts[k].data(), sizes[k], 1.f, dW[k].data(), sizes[k]);
+      }
     });
   };
   mlp_workload("W1", {74, 512, 512, 512, 32}, 256);

@@ -296,6 +296,22 @@ TEST(GradCheck, AttentionPlainMaskedAndCross) {
   for (int e = 0; e < 8; ++e) EXPECT_NEAR(o.value()[e], s.value[e], 1e-12);
 }
 
+TEST(GradCheck, AttentionCompileTimeHeadSizes) {
+  // Head sizes 16, 32 and 64 take specialised kernels.
+  for (int64_t dh : {16, 32, 64}) {
+    P q = make("q", {1, 3, 2 * dh}, 42), k = make("k", {1, 4, 2 * dh}, 43),
+      v = make("v", {1, 4, 2 * dh}, 44);
+    GradCheckOptions o;
+    o.max_entries_per_param = 24;
+    GradCheckResult r = gradcheck(
+        [&](Tape<double>& t) {
+          return weighted_sum(attention(t.param(q), t.param(k), t.param(v), 2));
+        },
+        {&q, &k, &v}, o);
+    EXPECT_TRUE(r.passed()) << "head size " << dh << ": " << r.summary();
+  }
+}
+
 TEST(GradCheck, CompositionTransformerBlock) {
   // x -> rms_norm -> q,k,v linears -> attention -> residual -> mlp -> residual, a (2, 4, 8) input.
   P x = make("x", {2, 4, 8}, 50), g = make("g", {8}, 51, 0.5, 1.5);

@@ -113,6 +113,10 @@ TEST(Precision, FloatForwardAndBackwardMatchDouble) {
       {{2, 7, 16}, {2, 7, 16}, {2, 7, 16}},
       [](auto&, const auto& v) { return attention(v[0], v[1], v[2], 4); }, kTol, "attention");
   compare(
+      {{2, 7, 64}, {2, 5, 64}, {2, 5, 64}},
+      [](auto&, const auto& v) { return attention(v[0], v[1], v[2], 2); }, kTol,
+      "attention, head size 32");
+  compare(
       {{3, 6}, {3, 6}},
       [](auto&, const auto& v) { return div(exp(v[0]), add_scalar(square(v[1]), 1.0)); }, kTol,
       "elementwise");
