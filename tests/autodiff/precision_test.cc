@@ -1,6 +1,7 @@
 // The float path against the double path: oneDNN sgemm against a double reference, and the
 // float forward of every op family against its double forward.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <cmath>
 #include <cstring>
@@ -183,6 +184,36 @@ TEST(Determinism, SameInputsGiveBitwiseIdenticalGradients) {
   run(&b);
   ASSERT_EQ(a.size(), b.size());
   EXPECT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(float) * a.size()));
+}
+
+TEST(Determinism, NonGemmKernelsAreIndependentOfTheThreadCount) {
+  // Tensors large enough for the OpenMP paths; no float GEMM involved (oneDNN's sgemm is the one
+  // kernel whose rounding may depend on the thread count).
+  auto run = [](int threads, std::vector<float>* out) {
+    omp_set_num_threads(threads);
+    Param<float> x("x", {64, 19, 128}), g("g", {128}), b("b", {128}), r("r", {128});
+    randomize(x.value, 1);
+    randomize(g.value, 2);
+    randomize(b.value, 3);
+    randomize(r.value, 4);
+    Tape<float> t;
+    Var<float> h = layer_norm(t.param(x), t.param(g), t.param(b));
+    Var<float> a = attention(h, h, h, 4);
+    Var<float> s = softmax(add_row(silu(a), t.param(r)));
+    Var<float> n = rms_norm(mul(s, h), t.param(g));
+    Var<float> loss = add(mean(square(gelu(n))), sum(mean(n, 1)));
+    t.backward(loss);
+    out->push_back(t.item(loss));
+    for (Param<float>* p : {&x, &g, &b, &r})
+      out->insert(out->end(), p->grad.data(), p->grad.data() + p->grad.numel());
+  };
+  const int saved = omp_get_max_threads();
+  std::vector<float> one, two;
+  run(1, &one);
+  run(2, &two);
+  omp_set_num_threads(saved);
+  ASSERT_EQ(one.size(), two.size());
+  EXPECT_EQ(0, std::memcmp(one.data(), two.data(), sizeof(float) * one.size()));
 }
 
 }  // namespace
