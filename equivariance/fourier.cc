@@ -69,36 +69,38 @@ FourierBasis::FourierBasis(const Representation& rep) : rep_(rep) {
     const IsotypicDecomposition& dr = isotypic_decomposition(reg);
     Qr_ = dr.Q;
     const int G = rep.group()->order();
-    int off = 0;
+    // A[h, j] = Qr[h, column of per-copy Fourier coordinate j], j ordered (i, r, k).
+    Eigen::MatrixXd A(G, G);
+    int off = 0, j = 0;
     for (size_t i = 0; i < irs.size(); ++i) {
       const int d = irs[i].dim(), r_i = dr.multiplicity[i];
       dims_.push_back(d);
       mult_.push_back(m * r_i);
       offset_.push_back(off);
       off += d * m * r_i;
-    }
-    // Fourier feature (i, r, a = c * r_i + k) <- per-copy feature c * |G| + off_i + k d + r.
-    to_f_perm_.assign(n, 0);
-    from_f_perm_.assign(n, 0);
-    for (size_t i = 0; i < irs.size(); ++i) {
-      const int d = dims_[i], r_i = dr.multiplicity[i], M = mult_[i];
       for (int r = 0; r < d; ++r)
-        for (int c = 0; c < m; ++c)
-          for (int k = 0; k < r_i; ++k) {
-            const int a = c * r_i + k;
-            const int f = offset_[i] + r * M + a;
-            const int pc = c * G + dr.offset[i] + k * d + r;
-            to_f_perm_[f] = pc;
-            from_f_perm_[pc] = f;
-          }
+        for (int k = 0; k < r_i; ++k) A.col(j++) = Qr_.col(dr.offset[i] + k * d + r);
     }
-    // The equivalent dense P (for tests and weight_matrix()): column f is e_copy ⊗ Qr column.
+    // Fourier feature m j + c is component r of copy a = k m + c of irrep i.
     P_ = Eigen::MatrixXd::Zero(n, n);
-    for (int f = 0; f < n; ++f) {
-      const int pc = to_f_perm_[f], c = pc / G, col = pc % G;
-      P_.block(c * G, f, G, 1) = Qr_.col(col);
-    }
-    Qrf_ = row_major_float(Qr_);
+    for (int jj = 0; jj < G; ++jj)
+      for (int c = 0; c < m; ++c)
+        for (int h = 0; h < G; ++h) P_(c * G + h, m * jj + c) = A(h, jj);
+    hc_from_true_.assign(n, 0);
+    true_from_hc_.assign(n, 0);
+    for (int c = 0; c < m; ++c)
+      for (int h = 0; h < G; ++h) {
+        hc_from_true_[h * m + c] = c * G + h;
+        true_from_hc_[c * G + h] = h * m + c;
+      }
+    mixf_.J = mixf_t_.J = mixd_.J = mixd_t_.J = G;
+    for (int h = 0; h < G; ++h)
+      for (int jj = 0; jj < G; ++jj) {
+        mixd_.A.push_back(A(h, jj));
+        mixd_t_.A.push_back(A(jj, h));
+        mixf_.A.push_back(static_cast<float>(A(h, jj)));
+        mixf_t_.A.push_back(static_cast<float>(A(jj, h)));
+      }
   } else {
     const IsotypicDecomposition& dec = isotypic_decomposition(rep);
     P_ = Eigen::MatrixXd::Zero(n, n);
@@ -116,6 +118,65 @@ FourierBasis::FourierBasis(const Representation& rep) : rep_(rep) {
   }
   ones_.assign(n, 1);
 }
+
+template <>
+const FourierBasis::Mix<float>& FourierBasis::mix<float>(bool transpose) const {
+  return transpose ? mixf_t_ : mixf_;
+}
+template <>
+const FourierBasis::Mix<double>& FourierBasis::mix<double>(bool transpose) const {
+  return transpose ? mixd_t_ : mixd_;
+}
+
+namespace {
+
+// Backward of mix: dx[b, j, :] += sum_h A[h, j] dy[b, h, :].
+template <class T>
+void mix_backward(ad::Tape<T>& tape, int32_t id, void* ctx) {
+  const auto& mx = *static_cast<const FourierBasis::Mix<T>*>(ctx);
+  const ad::Node<T>& node = tape.node(id);
+  T* dx = tape.node(node.in[0]).grad;
+  if (dx == nullptr) return;
+  const T* dy = node.grad;
+  const int64_t R = node.shape[0], n = node.shape[1], J = mx.J, m = n / J;
+#pragma omp parallel for schedule(static) if (R * n > 65536)
+  for (int64_t b = 0; b < R; ++b)
+    for (int64_t h = 0; h < J; ++h) {
+      const T* g = dy + b * n + h * m;
+      for (int64_t j = 0; j < J; ++j) {
+        const T a = mx.A[h * J + j];
+        if (a == T(0)) continue;
+        T* o = dx + b * n + j * m;
+        for (int64_t c = 0; c < m; ++c) o[c] += a * g[c];
+      }
+    }
+}
+
+// y[b, h, :] = sum_j A[h, j] x[b, j, :], x (R, J m).
+template <class T>
+ad::Var<T> apply_mix(ad::Var<T> x, const FourierBasis::Mix<T>& mx) {
+  ad::Tape<T>& tape = *x.tape;
+  ad::Var<T> y = tape.custom({x}, x.shape(), &mix_backward<T>,
+                             const_cast<void*>(static_cast<const void*>(&mx)));
+  T* yv = tape.mutable_value(y);
+  const T* xv = x.value();
+  const int64_t R = x.shape()[0], n = x.shape()[1], J = mx.J, m = n / J;
+#pragma omp parallel for schedule(static) if (R * n > 65536)
+  for (int64_t b = 0; b < R; ++b)
+    for (int64_t h = 0; h < J; ++h) {
+      T* o = yv + b * n + h * m;
+      for (int64_t c = 0; c < m; ++c) o[c] = T(0);
+      for (int64_t j = 0; j < J; ++j) {
+        const T a = mx.A[h * J + j];
+        if (a == T(0)) continue;
+        const T* in = xv + b * n + j * m;
+        for (int64_t c = 0; c < m; ++c) o[c] += a * in[c];
+      }
+    }
+  return y;
+}
+
+}  // namespace
 
 std::shared_ptr<const FourierBasis> FourierBasis::of(const Representation& rep) {
   static std::mutex mu;
@@ -139,17 +200,13 @@ Eigen::MatrixXd FourierBasis::fourier_matrix(int g) const {
 template <class T>
 ad::Var<T> FourierBasis::to_fourier(ad::Var<T> x) const {
   const ad::Shape shape = x.shape();
-  const int n = dim();
-  ad::Var<T> rows = as_rows(x, n, "FourierBasis::to_fourier");
-  const int64_t R = rows.shape()[0];
+  ad::Var<T> rows = as_rows(x, dim(), "FourierBasis::to_fourier");
   ad::Var<T> y;
   if (is_regular_multiple()) {
-    const int G = rep_.group()->order();
-    // (R, m |G|) -> (R m, |G|) @ Qr -> per-copy isotypic layout -> Fourier layout.
-    ad::Var<T> z = ad::matmul(ad::reshape(rows, ad::Shape{R * regular_copies_, G}),
-                              constant_matrix<T>(*x.tape, Qr_, Qrf_));
-    y = ad::gather_cols(ad::reshape(z, ad::Shape{R, n}), std::span<const int32_t>(to_f_perm_),
-                        std::span<const int8_t>(ones_));
+    // true regular layout -> element-major -> per-copy change of basis (A^T).
+    y = apply_mix(ad::gather_cols(rows, std::span<const int32_t>(hc_from_true_),
+                                  std::span<const int8_t>(ones_)),
+                  mix<T>(true));
   } else {
     y = ad::matmul(rows, constant_matrix<T>(*x.tape, P_, Pf_));
   }
@@ -159,23 +216,30 @@ ad::Var<T> FourierBasis::to_fourier(ad::Var<T> x) const {
 template <class T>
 ad::Var<T> FourierBasis::from_fourier(ad::Var<T> x) const {
   const ad::Shape shape = x.shape();
-  const int n = dim();
-  ad::Var<T> rows = as_rows(x, n, "FourierBasis::from_fourier");
-  const int64_t R = rows.shape()[0];
+  ad::Var<T> rows = as_rows(x, dim(), "FourierBasis::from_fourier");
   ad::Var<T> y;
   if (is_regular_multiple()) {
-    const int G = rep_.group()->order();
-    ad::Var<T> z = ad::gather_cols(rows, std::span<const int32_t>(from_f_perm_),
-                                   std::span<const int8_t>(ones_));
-    z = ad::matmul(ad::reshape(z, ad::Shape{R * regular_copies_, G}),
-                   constant_matrix<T>(*x.tape, Qr_, Qrf_), false, true);
-    y = ad::reshape(z, ad::Shape{R, n});
+    y = ad::gather_cols(apply_mix(rows, mix<T>(false)), std::span<const int32_t>(true_from_hc_),
+                        std::span<const int8_t>(ones_));
   } else {
     y = ad::matmul(rows, constant_matrix<T>(*x.tape, P_, Pf_), false, true);
   }
   return shape.rank == 2 ? y : ad::reshape(y, shape);
 }
 
+template <class T>
+ad::Var<T> FourierBasis::pointwise_in_regular_basis(ad::Var<T> x, ad::Act act) const {
+  if (!is_regular_multiple())
+    throw std::invalid_argument("FourierBasis::pointwise_in_regular_basis: '" + rep_.name() +
+                                "' is not a multiple of the regular representation");
+  const ad::Shape shape = x.shape();
+  ad::Var<T> rows = as_rows(x, dim(), "FourierBasis::pointwise_in_regular_basis");
+  ad::Var<T> y = apply_mix(ad::activation(apply_mix(rows, mix<T>(false)), act), mix<T>(true));
+  return shape.rank == 2 ? y : ad::reshape(y, shape);
+}
+
+template ad::Var<float> FourierBasis::pointwise_in_regular_basis(ad::Var<float>, ad::Act) const;
+template ad::Var<double> FourierBasis::pointwise_in_regular_basis(ad::Var<double>, ad::Act) const;
 template ad::Var<float> FourierBasis::to_fourier(ad::Var<float>) const;
 template ad::Var<double> FourierBasis::to_fourier(ad::Var<double>) const;
 template ad::Var<float> FourierBasis::from_fourier(ad::Var<float>) const;

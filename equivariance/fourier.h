@@ -50,6 +50,19 @@ class FourierBasis {
   ad::Var<T> to_fourier(ad::Var<T> x) const;
   template <class T>
   ad::Var<T> from_fourier(ad::Var<T> x) const;
+  // act applied in the regular basis: from_fourier, act, to_fourier, without the final
+  // permutation to the exact regular layout (a pointwise act does not care about the order).
+  // Regular multiples only (throws otherwise).
+  template <class T>
+  ad::Var<T> pointwise_in_regular_basis(ad::Var<T> x, ad::Act act) const;
+
+  // y[b, h, :] = sum_j A[h, j] x[b, j, :] for x (R, J m): the per-copy change of basis of a
+  // regular multiple as one fused tape op (O(R n |G|), no GEMM with tiny K).
+  template <class T>
+  struct Mix {
+    int J = 0;
+    std::vector<T> A;  // J x J, row-major
+  };
 
  private:
   explicit FourierBasis(const Representation& rep);
@@ -60,9 +73,15 @@ class FourierBasis {
   // isotypic order) and the permutation between the per-copy and the Fourier layouts.
   int regular_copies_ = 0;
   Eigen::MatrixXd Qr_;
-  std::vector<int32_t> to_f_perm_, from_f_perm_;  // gather indices
+  // Layouts of a regular multiple: true regular (c |G| + h), element-major "hc" (h m + c), and
+  // Fourier (m j + c, j over (irrep i, component r, copy-in-regular k)).
+  std::vector<int32_t> hc_from_true_, true_from_hc_;  // gather indices
   std::vector<int8_t> ones_;
-  std::vector<float> Pf_, Qrf_;  // float copies of the constants
+  std::vector<float> Pf_;     // float copy of P (dense path)
+  Mix<float> mixf_, mixf_t_;  // A = per-copy Fourier -> regular, and its transpose
+  Mix<double> mixd_, mixd_t_;
+  template <class T>
+  const Mix<T>& mix(bool transpose) const;
 };
 
 // True if rep is regular^m for some m (as built by multiple(regular(G), m)); sets *m.

@@ -176,6 +176,7 @@ EPointwise<T>::EPointwise(const Representation& rep, ad::Act act)
 template <class T>
 ad::Var<T> EPointwise<T>::forward(ad::Var<T> x) {
   if (act_ == ad::Act::kNone) return x;
+  if (basis_->is_regular_multiple()) return basis_->pointwise_in_regular_basis(x, act_);
   return basis_->to_fourier(ad::activation(basis_->from_fourier(x), act_));
 }
 
