@@ -20,7 +20,10 @@
 //
 // Usage: bench_fm_workloads [--threads 2] [--steps 100] [--warmup 10] [--only W1[,W3]]
 //                           [--norm layernorm|rmsnorm] [--no-infer] [--infer-iters 200]
+//                           [--clock wall|cpu]
 #include <omp.h>
+#include <sys/resource.h>
+#include <time.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -166,7 +169,24 @@ double quartile(std::vector<double> v, int i) {
   return (v[j - 1] * (4 - delta) + v[j] * delta) / 4.0;
 }
 
+// Minor page faults of the process so far (each costs about 10 us on these machines).
+long minor_faults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
+// The clock of every timing: wall time (steady_clock, as the PyTorch anchor's perf_counter), or
+// with --clock cpu the CPU time of the whole process (all threads), which a loaded machine
+// distorts much less than wall time at one thread (the anchor's time.process_time).
+bool g_cpu_clock = false;
+
 double now_s() {
+  if (g_cpu_clock) {
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+  }
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
@@ -200,19 +220,22 @@ void bench_train(const Workload& w, VelocityNet& model, int steps, int warmup) {
   for (int i = 0; i < warmup; ++i) step();
   std::vector<double> ts;
   float loss = 0;
+  const long faults0 = minor_faults();
   for (int i = 0; i < steps; ++i) {
     const double t0 = now_s();
     loss = step();
     ts.push_back(now_s() - t0);
   }
+  const double faults_per_step = static_cast<double>(minor_faults() - faults0) / steps;
   const double med = median(ts);
   const double flop = model.flops_per_sample() * B;
   std::printf(
       "%s %s median_ms=%.3f steps_per_s=%.1f est_gflops=%.1f | p25_ms=%.3f p75_ms=%.3f "
-      "min_ms=%.3f batch=%lld gflop_per_step=%.4f params=%lld loss=%.4f\n",
+      "min_ms=%.3f batch=%lld gflop_per_step=%.4f params=%lld loss=%.4f faults_per_step=%.1f\n",
       w.key.c_str(), w.name.c_str(), med * 1e3, 1 / med, flop / med / 1e9, quartile(ts, 1) * 1e3,
       quartile(ts, 3) * 1e3, *std::min_element(ts.begin(), ts.end()) * 1e3,
-      static_cast<long long>(B), flop / 1e9, static_cast<long long>(model.num_parameters()), loss);
+      static_cast<long long>(B), flop / 1e9, static_cast<long long>(model.num_parameters()), loss,
+      faults_per_step);
   std::fflush(stdout);
 }
 
@@ -268,7 +291,7 @@ void bench_infer(const Workload& w, VelocityNet& model, int iters) {
 int main(int argc, char** argv) {
   CLI::App app{"symflow flow-matching training-step and inference benchmark (W1-W4)"};
   int threads = 2, steps = 100, warmup = 10, infer_iters = 200;
-  std::string only = "W1,W2,W3,W4", norm_name = "layernorm";
+  std::string only = "W1,W2,W3,W4", norm_name = "layernorm", clock_name = "wall";
   bool no_infer = false;
   app.add_option("--threads", threads, "OpenMP threads (GEMM and element-wise kernels)");
   app.add_option("--steps", steps, "timed training steps per workload (>= 50)");
@@ -276,18 +299,23 @@ int main(int argc, char** argv) {
   app.add_option("--only,--workloads", only, "comma-separated subset of W1,W2,W3,W4");
   app.add_option("--norm", norm_name, "W3's norm: layernorm (as the PyTorch anchor) or rmsnorm");
   app.add_flag("--no-infer", no_infer, "skip the batch-1 latency measurements");
+  app.add_option("--clock", clock_name, "wall (default) or cpu (process CPU time)");
   app.add_option("--infer-iters", infer_iters, "velocity evaluations timed (samples: a quarter)");
   CLI11_PARSE(app, argc, argv);
   try {
     if (steps < 1) throw std::invalid_argument("--steps must be >= 1");
     const nn::NormKind norm = nn::parse_norm(norm_name);
+    if (clock_name != "wall" && clock_name != "cpu")
+      throw std::invalid_argument("--clock must be wall or cpu, got '" + clock_name + "'");
+    g_cpu_clock = clock_name == "cpu";
     omp_set_num_threads(threads);
     const std::vector<Workload> all = {{"W1", "fm_mlp_pusht", 10, 32, 256},
                                        {"W2", "fm_mlp_bimanual", 58, 320, 256},
                                        {"W3", "fm_transformer", 10, 32, 64},
                                        {"W4", "fm_mlp_pusht_small", 10, 32, 64}};
-    std::printf("# symflow threads=%d steps=%d warmup=%d gemm=oneDNN W3norm=%s\n", threads, steps,
-                warmup, norm == nn::NormKind::kRMSNorm ? "RMSNorm" : "LayerNorm");
+    std::printf("# symflow threads=%d steps=%d warmup=%d gemm=oneDNN W3norm=%s clock=%s\n", threads,
+                steps, warmup, norm == nn::NormKind::kRMSNorm ? "RMSNorm" : "LayerNorm",
+                clock_name.c_str());
     std::stringstream ss(only);
     std::string key;
     while (std::getline(ss, key, ',')) {
