@@ -124,10 +124,13 @@ Var<T> concat(std::span<const Var<T>> xs, int axis) {
   int64_t outer = 1, inner = 1;
   for (int d = 0; d < axis; ++d) outer *= s0.dim[d];
   for (int d = axis + 1; d < s0.rank; ++d) inner *= s0.dim[d];
-  int32_t ids[64];
-  if (xs.size() > 64) fail("concat", "more than 64 inputs");
-  for (std::size_t k = 0; k < xs.size(); ++k) ids[k] = xs[k].id;
-  const int64_t list = t.push_list(ids, static_cast<int64_t>(xs.size()));
+  // Input ids go to the list store (appended one by one, so they are contiguous).
+  int64_t list = -1;
+  for (std::size_t k = 0; k < xs.size(); ++k) {
+    const int32_t id = xs[k].id;
+    const int64_t off = t.push_list(&id, 1);
+    if (k == 0) list = off;
+  }
   Var<T> y = t.record(Op::kConcat, so, {}, "concat");
   T* grad = (rg && t.grad_enabled()) ? t.scratch(so.numel()) : nullptr;
   Node<T>& n = t.node(y.id);

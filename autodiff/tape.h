@@ -131,7 +131,7 @@ struct Node {
   Op op = Op::kInput;
   Act act = Act::kNone;
   bool requires_grad = false;
-  bool zero_grad = false;            // backward() zeroes grad (false for params and aliases)
+  bool zero_grad = false;  // grad is (re)initialised by each backward() (false: params, aliases)
   int32_t in[4] = {-1, -1, -1, -1};  // input node ids (-1 = unused)
   int64_t i[4] = {0, 0, 0, 0};       // op-specific integers (axes, sizes, flags)
   double s[2] = {0, 0};              // op-specific scalars (scale, eps)
