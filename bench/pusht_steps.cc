@@ -5,22 +5,29 @@
 #include <box2d/box2d.h>
 
 #include <array>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <vector>
 
 #include "sims/pusht.h"
 
 using namespace symflow::sims;
-using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
+// Thread CPU time, not wall time: the numbers stay meaningful on a shared, loaded machine.
+struct Clock {
+  using time_point = double;
+  static double now() {
+    timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+  }
+};
+
+double seconds_since(double t0) { return Clock::now() - t0; }
 
 // The scene of PushTEnv built by hand, in metres: four wall boxes, the T (two boxes, mass 1,
 // moment 0.3 about its centre of gravity), a kinematic disc of radius 0.15.
