@@ -1,0 +1,75 @@
+// `symflow train`: train a flow-matching policy on a demonstration file.
+// Built only when flowmatch has its learning core (autodiff and nn present).
+#ifdef SYMFLOW_FM_HAVE_LEARNING
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "experiments/cli/command.h"
+#include "flowmatch/trainer.h"
+
+namespace {
+
+struct TrainArgs {
+  std::string data, method = "baseline", out, budget = "paper";
+  uint64_t seed = 0;
+  bool seed_set = false;
+  std::vector<std::string> overrides;  // key=value
+  bool no_resume = false, quiet = false;
+};
+
+// "key=value" -> a JSON value: numbers and true/false as such, anything else a string.
+nlohmann::json parse_value(const std::string& v) {
+  auto j = nlohmann::json::parse(v, nullptr, false);
+  if (!j.is_discarded() && (j.is_number() || j.is_boolean())) return j;
+  return v;
+}
+
+symflow::cli::Register reg("train", [](CLI::App& app) {
+  auto args = std::make_shared<TrainArgs>();
+  auto* cmd = app.add_subcommand("train", "Train a flow-matching policy (writes a run folder)");
+  cmd->add_option("--data", args->data, "Demonstrations (HDF5, from symflow collect)")->required();
+  cmd->add_option("--method", args->method, "baseline, symaug, equivreg or equivnet")
+      ->check(CLI::IsMember({"baseline", "symaug", "equivreg", "equivnet"}));
+  cmd->add_option("--out", args->out, "Run folder (config.json, checkpoint, metrics.jsonl)")
+      ->required();
+  cmd->add_option("--budget", args->budget, "smoke, quick or paper")
+      ->check(CLI::IsMember({"smoke", "quick", "paper"}));
+  cmd->add_option("--seed", args->seed, "Training seed")->each([args](const std::string&) {
+    args->seed_set = true;
+  });
+  cmd->add_option("--set", args->overrides,
+                  "Override a TrainConfig field, e.g. --set steps=500 --set lr=3e-4 (repeatable)");
+  cmd->add_flag("--no-resume", args->no_resume, "Start over even if the folder has a checkpoint");
+  cmd->add_flag("--quiet", args->quiet, "No progress output");
+  cmd->callback([args] {
+    namespace fm = symflow::fm;
+    fm::TrainConfig c = fm::TrainConfig::preset(args->budget);
+    c.method = fm::parse_method(args->method);
+    if (args->seed_set) c.seed = args->seed;
+    nlohmann::json o = nlohmann::json::object();
+    for (const std::string& kv : args->overrides) {
+      auto eq = kv.find('=');
+      if (eq == std::string::npos)
+        throw std::invalid_argument("--set '" + kv + "': expected key=value");
+      o[kv.substr(0, eq)] = parse_value(kv.substr(eq + 1));
+    }
+    c = fm::train_config_from_json(o, c);
+    c.validate();
+    fm::TrainOptions opt;
+    opt.resume = !args->no_resume;
+    opt.progress = !args->quiet;
+    fm::TrainResult r = fm::train(c, args->data, args->out, opt);
+    std::printf("trained %s (%s budget): %lld steps in %.1f s (%.1f steps/s), loss %.5f",
+                args->method.c_str(), args->budget.c_str(), static_cast<long long>(r.steps),
+                r.seconds, r.steps_per_second, r.final_loss);
+    if (r.val_loss >= 0) std::printf(", validation loss %.5f", r.val_loss);
+    std::printf("\nrun folder: %s\n", r.run_dir.c_str());
+  });
+});
+
+}  // namespace
+
+#endif  // SYMFLOW_FM_HAVE_LEARNING

@@ -1,0 +1,161 @@
+// TrainConfig presets, validation and JSON.
+#include "flowmatch/config.h"
+
+#include <stdexcept>
+
+namespace symflow::fm {
+
+Method parse_method(const std::string& s) {
+  if (s == "baseline") return Method::kBaseline;
+  if (s == "symaug") return Method::kSymAug;
+  if (s == "equivreg") return Method::kEquivReg;
+  if (s == "equivnet") return Method::kEquivNet;
+  throw std::invalid_argument("unknown method '" + s +
+                              "': expected baseline, symaug, equivreg or equivnet");
+}
+
+const char* method_name(Method m) {
+  switch (m) {
+    case Method::kBaseline:
+      return "baseline";
+    case Method::kSymAug:
+      return "symaug";
+    case Method::kEquivReg:
+      return "equivreg";
+    case Method::kEquivNet:
+      return "equivnet";
+  }
+  return "?";
+}
+
+Integrator parse_integrator(const std::string& s) {
+  if (s == "euler") return Integrator::kEuler;
+  if (s == "midpoint") return Integrator::kMidpoint;
+  if (s == "rk4") return Integrator::kRK4;
+  throw std::invalid_argument("unknown integrator '" + s + "': expected euler, midpoint or rk4");
+}
+
+const char* integrator_name(Integrator i) {
+  switch (i) {
+    case Integrator::kEuler:
+      return "euler";
+    case Integrator::kMidpoint:
+      return "midpoint";
+    case Integrator::kRK4:
+      return "rk4";
+  }
+  return "?";
+}
+
+TrainConfig TrainConfig::preset(const std::string& budget) {
+  TrainConfig c;
+  c.budget = budget;
+  if (budget == "smoke") {
+    c.steps = 200;
+    c.batch_size = 64;
+    c.width = 64;
+    c.depth = 2;
+    c.time_dim = 16;
+    c.warmup_steps = 20;
+    c.log_every = 50;
+    c.val_every = 0;
+    c.checkpoint_every = 200;
+  } else if (budget == "quick") {
+    c.steps = 2000;
+    c.batch_size = 128;
+    c.width = 128;
+    c.depth = 3;
+    c.time_dim = 32;
+    c.warmup_steps = 100;
+    c.val_every = 500;
+    c.checkpoint_every = 1000;
+  } else if (budget == "paper") {
+    // The defaults of the struct.
+  } else {
+    throw std::invalid_argument("unknown budget '" + budget + "': expected smoke, quick or paper");
+  }
+  return c;
+}
+
+void TrainConfig::validate() const {
+  auto bad = [](const std::string& f, const std::string& why) {
+    throw std::invalid_argument("TrainConfig." + f + ": " + why);
+  };
+  if (obs_horizon < 1) bad("obs_horizon", "must be >= 1");
+  if (pred_horizon < 1) bad("pred_horizon", "must be >= 1");
+  if (action_horizon < 1 || action_horizon > pred_horizon)
+    bad("action_horizon", "must be in [1, pred_horizon]");
+  if (arch != "mlp") bad("arch", "'" + arch + "' is not available (mlp)");
+  if (width < 1 || depth < 1) bad("width/depth", "must be >= 1");
+  if (time_dim < 4 || time_dim % 2) bad("time_dim", "must be even and >= 4");
+  if (symaug_mode != "online" && symaug_mode != "offline")
+    bad("symaug_mode", "'" + symaug_mode + "', expected online or offline");
+  if (equivnet_arch != "average" && equivnet_arch != "emlp")
+    bad("equivnet_arch", "'" + equivnet_arch + "', expected emlp or average");
+  if (time_sampling != "uniform" && time_sampling != "beta")
+    bad("time_sampling", "'" + time_sampling + "', expected uniform or beta");
+  if (integration_steps < 1) bad("integration_steps", "must be >= 1");
+  if (steps < 1) bad("steps", "must be >= 1");
+  if (batch_size < 1) bad("batch_size", "must be >= 1");
+  if (!(lr > 0)) bad("lr", "must be > 0");
+  if (equivreg_lambda < 0) bad("equivreg_lambda", "must be >= 0");
+  if (val_fraction < 0 || val_fraction >= 1) bad("val_fraction", "must be in [0, 1)");
+  if (threads < 1) bad("threads", "must be >= 1");
+  if (log_every < 1) bad("log_every", "must be >= 1");
+  if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
+}
+
+// One list of fields drives both directions of the JSON conversion.
+#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                            \
+  X(symaug_mode)                                                                               \
+  X(equivreg_lambda) X(equivnet_arch) X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) \
+      X(width) X(depth) X(time_dim) X(time_scale) X(film) X(act) X(time_sampling)              \
+          X(integration_steps) X(norm_symmetric) X(val_fraction) X(only_successful) X(steps)   \
+              X(batch_size) X(lr) X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr)  \
+                  X(grad_clip) X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every)   \
+                      X(val_every) X(checkpoint_every) X(budget)
+
+nlohmann::json to_json(const TrainConfig& c) {
+  nlohmann::json j;
+  j["method"] = method_name(c.method);
+  j["integrator"] = integrator_name(c.integrator);
+  j["norm"] = norm_kind_name(c.norm);
+#define X(f) j[#f] = c.f;
+  SYMFLOW_FM_CONFIG_FIELDS(X)
+#undef X
+  return j;
+}
+
+TrainConfig train_config_from_json(const nlohmann::json& j, TrainConfig c) {
+  if (!j.is_object()) throw std::invalid_argument("train config: expected a JSON object");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string& key = it.key();
+    try {
+      if (key == "method") {
+        c.method = parse_method(it->get<std::string>());
+        continue;
+      }
+      if (key == "integrator") {
+        c.integrator = parse_integrator(it->get<std::string>());
+        continue;
+      }
+      if (key == "norm") {
+        c.norm = parse_norm_kind(it->get<std::string>());
+        continue;
+      }
+#define X(f)                                   \
+  if (key == #f) {                             \
+    c.f = it->get<decltype(TrainConfig::f)>(); \
+    continue;                                  \
+  }
+      SYMFLOW_FM_CONFIG_FIELDS(X)
+#undef X
+    } catch (const nlohmann::json::exception& e) {
+      throw std::invalid_argument("train config: field '" + key + "': " + e.what());
+    }
+    throw std::invalid_argument("train config: unknown field '" + key + "'");
+  }
+  return c;
+}
+
+}  // namespace symflow::fm

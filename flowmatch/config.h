@@ -1,0 +1,101 @@
+// TrainConfig: every hyper-parameter of a flow-matching policy run, with budget presets, and its
+// JSON form (written to <run>/config.json and read back by Policy::load and resume).
+//
+// Budgets (numbers measured on 2 cores are in docs/flowmatch.md):
+//   smoke  - proves the pipeline: a tiny MLP, 200 steps (seconds)
+//   quick  - the qualitative picture: 2000 steps (well under a minute on the toy task)
+//   paper  - the protocol: 6000 steps of batch 256, MLP 3 x 256 (a few minutes on 2 cores)
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "flowmatch/normalizer.h"
+
+namespace symflow::fm {
+
+// The four ways of using the reflection (docs/flowmatch.md).
+enum class Method { kBaseline, kSymAug, kEquivReg, kEquivNet };
+Method parse_method(const std::string& s);  // baseline, symaug, equivreg, equivnet
+const char* method_name(Method m);
+
+enum class Integrator { kEuler, kMidpoint, kRK4 };
+Integrator parse_integrator(const std::string& s);  // euler, midpoint, rk4
+const char* integrator_name(Integrator i);
+
+struct TrainConfig {
+  // ---- method -------------------------------------------------------------------------------
+  Method method = Method::kBaseline;
+  // symaug: "online" reflects each sample of a batch with probability 1/2 (default: the same
+  // steps, batch size and memory as the baseline, and in expectation the same objective as the
+  // doubled data set); "offline" doubles the data set with the reflected windows.
+  std::string symaug_mode = "online";
+  // equivreg: weight of the consistency term  lambda ||g v(a, x, k) - v(g a, g x, k)||^2 (mean
+  // over elements, like the flow-matching term). 1 puts both terms on the same scale.
+  double equivreg_lambda = 1.0;
+  // equivnet: "emlp" = an equivariant MLP (equivariance/layers.h) on [obs, a, emb(k)] with the
+  // task's representations in and out; "average" = the MLP symmetrised over C2,
+  //   v(a, x, k) = 1/2 (f(a, x, k) + g f(g a, g x, k)), exactly equivariant for any f.
+  std::string equivnet_arch = "average";
+
+  // ---- windows ------------------------------------------------------------------------------
+  int obs_horizon = 2;     // H
+  int pred_horizon = 16;   // T_p
+  int action_horizon = 8;  // T_a actions executed per chunk at run time
+
+  // ---- network ------------------------------------------------------------------------------
+  std::string arch = "mlp";   // "mlp": [obs history, noisy chunk, time embedding] -> MLP
+  int width = 256;            // hidden width
+  int depth = 3;              // hidden layers
+  int time_dim = 64;          // sinusoidal time-embedding size
+  double time_scale = 100.0;  // k in [0, 1] is multiplied by this before the embedding
+  bool film = false;          // FiLM: the time embedding and observations scale and shift the
+                              // hidden layers instead of being concatenated to the input
+  std::string act = "silu";   // activation of the hidden layers
+
+  // ---- flow matching ------------------------------------------------------------------------
+  // Time distribution of training: "uniform" k ~ U[0, 1], or "beta" as in pi0:
+  // k = 0.999 (1 - u), u ~ Beta(1.5, 1) (more weight on the noisy end, k near 0).
+  std::string time_sampling = "uniform";
+  Integrator integrator = Integrator::kEuler;
+  int integration_steps = 10;  // ODE steps from noise (k = 0) to data (k = 1)
+
+  // ---- data ---------------------------------------------------------------------------------
+  NormKind norm = NormKind::kMinMax;
+  bool norm_symmetric = true;   // statistics consistent with the reflection (all methods)
+  double val_fraction = 0.1;    // episodes held out for validation loss
+  bool only_successful = true;  // train on the expert's successful episodes only
+
+  // ---- optimisation -------------------------------------------------------------------------
+  int64_t steps = 6000;
+  int batch_size = 256;
+  double lr = 1e-3;
+  double weight_decay = 1e-6;
+  double beta1 = 0.9, beta2 = 0.999;
+  int64_t warmup_steps = 200;
+  double min_lr = 0.0;
+  double grad_clip = 1.0;   // global-norm clipping; <= 0 disables
+  double ema_power = 0.75;  // EMA warm-up power (Diffusion Policy's EMAModel)
+  double ema_max_decay = 0.999;
+
+  // ---- bookkeeping --------------------------------------------------------------------------
+  uint64_t seed = 0;
+  int threads = 2;                  // OpenMP threads for training (GEMM)
+  int64_t log_every = 100;          // log line / metrics record period (steps)
+  int64_t val_every = 500;          // validation-loss period (steps); 0 = only at the end
+  int64_t checkpoint_every = 1000;  // checkpoint period (steps); the last step always saves
+  std::string budget = "paper";
+
+  // The preset of `budget` ("smoke", "quick", "paper"); throws on another name.
+  static TrainConfig preset(const std::string& budget);
+  // Throws std::invalid_argument naming the field that is out of range.
+  void validate() const;
+};
+
+nlohmann::json to_json(const TrainConfig& c);
+// Reads every field present in j (missing fields keep the defaults of `base`); throws
+// std::invalid_argument naming an unknown field or a value of the wrong type.
+TrainConfig train_config_from_json(const nlohmann::json& j, TrainConfig base = {});
+
+}  // namespace symflow::fm
