@@ -2,3 +2,4 @@
 foreach(part autodiff nn equivariance flowmatch sims)
   include(${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake OPTIONAL)
 endforeach()
+include(${CMAKE_CURRENT_SOURCE_DIR}/mobile.cmake OPTIONAL)

@@ -343,7 +343,7 @@ class ReachExpert : public ScriptedExpert {
 class CanInBowlExpert : public ScriptedExpert {
  protected:
   void seeded() override {
-    pre_ = U(0.11, 0.14), dz_ = U(0.0, 0.015), over_ = U(0.14, 0.17);
+    pre_ = U(0.08, 0.10), dz_ = U(0.0, 0.015), over_ = U(0.14, 0.17);
     bx_ = U(-0.01, 0.01), by_ = U(-0.01, 0.01);
     for (double& s : speed_) s = U(0.85, 1.2);
   }

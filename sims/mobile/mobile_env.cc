@@ -5,6 +5,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "sims/mujoco_render.h"
+
 namespace symflow::sims::mobile {
 namespace {
 
@@ -279,11 +281,16 @@ std::unique_ptr<Env> MobileEnv::clone_into(std::unique_ptr<MobileEnv> fresh) con
 }
 
 Image MobileEnv::render(int width, int height) const {
-  // Placeholder until the off-screen MuJoCo renderer is available: a plain grey frame.
-  Image img;
-  img.width = width, img.height = height;
-  img.rgb.assign(static_cast<size_t>(width) * height * 3, 96);
-  return img;
+  // One renderer per env and image size (OpenGL contexts are per thread: render an env from
+  // the thread that uses it).
+  if (!renderer_ || renderer_->width() != width || renderer_->height() != height)
+    renderer_ = std::make_unique<MujocoRenderer>(model_.get(), width, height);
+  // Looking back at the robot from beyond the table, on the sagittal plane, so that a g_r
+  // frame is the left-right mirror image of its e frame.
+  FreeCamera cam;
+  cam.azimuth = 180, cam.elevation = -32, cam.distance = 2.6;
+  cam.lookat[0] = 0.45, cam.lookat[1] = 0, cam.lookat[2] = 0.75;
+  return renderer_->render(data_, cam);
 }
 
 }  // namespace symflow::sims::mobile

@@ -27,6 +27,10 @@
 #include "sims/mobile/controller.h"
 #include "sims/mobile/robot.h"
 
+namespace symflow::sims {
+class MujocoRenderer;
+}
+
 namespace symflow::sims::mobile {
 
 inline constexpr int kHandObs = 10;
@@ -129,6 +133,7 @@ class MobileEnv : public Env {
   eq::SignedPerm obs_refl_, act_refl_;
   std::vector<double> obs_;
   std::array<int, mjNWARNING> warn_seen_{};
+  mutable std::unique_ptr<MujocoRenderer> renderer_;  // created by the first render()
 };
 
 }  // namespace symflow::sims::mobile

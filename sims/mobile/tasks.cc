@@ -354,11 +354,11 @@ class CanInBowlEnv : public MobileEnv {
   }
   void sample(std::mt19937_64& rng) override {
     task_state_[0] = 0.78, task_state_[1] = 0.15;
-    task_state_[2] = 0.56 + uniform(rng, -0.03, 0.03);
+    task_state_[2] = 0.58 + uniform(rng, -0.03, 0.03);
     task_state_[3] = 0.04 + uniform(rng, -0.02, 0.02);
     task_state_[4] = 0;
     double* q = data_->qpos + can_q_;
-    q[0] = 0.56 + uniform(rng, -0.03, 0.03);
+    q[0] = 0.60 + uniform(rng, -0.03, 0.03);
     q[1] = 0.30 + uniform(rng, -0.03, 0.03);
     q[2] = kTableTop + CanBowlSpec::can_half_height + 5e-4;
     yaw_quat(uniform(rng, -0.25, 0.25), q + 3);
