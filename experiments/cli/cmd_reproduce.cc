@@ -1,0 +1,74 @@
+// `symflow reproduce`: the paper's experiments at a budget (smoke, quick, paper).
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+#include "experiments/cli/command.h"
+#include "experiments/experiment.h"
+
+namespace symflow::cli {
+namespace {
+
+struct ReproduceArgs {
+  std::string which;
+  std::string budget = "quick";
+  std::string out;
+  std::string methods;  // comma-separated subset of the four methods (default: all)
+  int seeds = 0;        // override the budget's number of training seeds (0: keep)
+  int episodes = 0;     // override the budget's evaluation rollouts per configuration (0: keep)
+};
+
+void run_reproduce(const ReproduceArgs& a) {
+  exp::Budget b = exp::Budget::named(a.budget);
+  if (!a.methods.empty()) {
+    b.methods.clear();
+    std::string m;
+    for (char c : a.methods + ",") {
+      if (c == ',') {
+        if (!m.empty()) b.methods.push_back(fm::method_name(fm::parse_method(m)));
+        m.clear();
+      } else {
+        m += c;
+      }
+    }
+  }
+  if (a.seeds < 0 || a.episodes < 0)
+    throw std::invalid_argument("reproduce: --seeds and --episodes must be positive");
+  if (a.seeds > 0) b.seeds = a.seeds;
+  if (a.episodes > 0) b.eval_episodes = a.episodes;
+  const std::filesystem::path out =
+      a.out.empty() ? std::filesystem::path("results") / (a.which + "-" + a.budget)
+                    : std::filesystem::path(a.out);
+  const bool all = a.which == "all";
+  auto sub = [&](const char* name) { return all ? out / name : out; };
+  if (all || a.which == "table1") exp::run_table1(sub("table1"), b);
+  if (all || a.which == "sample-efficiency") exp::run_sample_efficiency(sub("sample-efficiency"), b);
+  if (all || a.which == "spatial") exp::run_spatial(sub("spatial"), b);
+  if (all || a.which == "can-in-bowl") exp::run_can_in_bowl(sub("can-in-bowl"), b);
+  if (all || a.which == "pusht") exp::run_pusht(sub("pusht"), b);
+  std::printf("results in %s\n", out.string().c_str());
+}
+
+Register reg("reproduce", [](CLI::App& app) {
+  auto args = std::make_shared<ReproduceArgs>();
+  auto* cmd = app.add_subcommand("reproduce", "Reproduce the paper's tables and figures");
+  cmd->add_option("experiment", args->which,
+                  "table1, sample-efficiency, spatial, can-in-bowl, pusht or all")
+      ->required()
+      ->check(CLI::IsMember({"table1", "sample-efficiency", "spatial", "can-in-bowl", "pusht", "all"}));
+  cmd->add_option("--budget", args->budget, "smoke, quick or paper")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"smoke", "quick", "paper"}));
+  cmd->add_option("--out", args->out, "Output folder (default results/<experiment>-<budget>)");
+  cmd->add_option("--methods", args->methods,
+                  "Comma-separated methods (default: baseline,symaug,equivreg,equivnet)");
+  cmd->add_option("--seeds", args->seeds, "Training seeds per cell (default: the budget's)");
+  cmd->add_option("--episodes", args->episodes,
+                  "Evaluation rollouts per configuration (default: the budget's)");
+  cmd->callback([args] { run_reproduce(*args); });
+});
+
+}  // namespace
+}  // namespace symflow::cli

@@ -1,0 +1,123 @@
+// The shared machinery of the paper's experiments: budgets, the demonstration cache, and one
+// "cell" = (task, variant, demonstrations, method, training seed) -> train -> evaluate in e and
+// in g_r. Each table or figure is a short source file (table1.cc, sample_efficiency.cc, ...)
+// that lists its cells and turns their results into a table and a figure, the way a researcher
+// would write their own experiment against the library.
+//
+//   exp::Experiment x("results/table1", exp::Budget::named("quick"));
+//   exp::CellResult r = x.run_cell({"box_lift", "", fm::ConfigSet::kE, 50, fm::Method::kSymAug, 0});
+//   std::printf("e %.2f  g_r %.2f\n", r.e.success_rate, r.gr.success_rate);
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "experiments/report.h"
+#include "flowmatch/collect.h"
+#include "flowmatch/config.h"
+#include "flowmatch/evaluate.h"
+
+namespace symflow::exp {
+
+// What a budget sets beyond the TrainConfig preset of the same name.
+struct Budget {
+  std::string name;          // smoke, quick, paper
+  int demos = 100;           // demonstrations per data set (Table I, can_in_bowl, spatial)
+  std::vector<int> demo_counts;  // the sample-efficiency sweep
+  int seeds = 3;             // training seeds per cell
+  int eval_episodes = 50;    // rollouts per configuration per seed
+  int render_episodes = 1;   // rendered policy rollouts per configuration (first seed only)
+  std::vector<std::string> methods = {"baseline", "symaug", "equivreg", "equivnet"};
+
+  static Budget named(const std::string& name);  // throws on an unknown name
+  nlohmann::json to_json() const;
+};
+
+struct CellSpec {
+  std::string task;
+  std::string variant;  // "" = the task's default
+  fm::ConfigSet demo_configs = fm::ConfigSet::kE;
+  int demos = 100;
+  fm::Method method = fm::Method::kBaseline;
+  uint64_t seed = 0;  // training seed; also selects the evaluation seeds
+
+  std::string data_name() const;  // e.g. "box_lift-default-e-100"
+  std::string run_name() const;   // e.g. "box_lift-default-e-100/symaug/seed0"
+};
+
+struct CellResult {
+  CellSpec spec;
+  fm::EvalResult e, gr;
+  double train_seconds = 0, eval_seconds = 0;
+  double final_loss = 0;
+  double expert_success = 0;  // of the demonstrations the cell trained on
+  double total() const { return 0.5 * (e.success_rate + gr.success_rate); }
+};
+
+class Experiment {
+ public:
+  // Creates `out_dir` and writes <out_dir>/config.json (the budget and the experiment's name).
+  Experiment(std::filesystem::path out_dir, Budget budget, std::string name);
+
+  const Budget& budget() const { return budget_; }
+  const std::filesystem::path& out_dir() const { return out_; }
+
+  // The demonstrations of (task, variant, configs, demos), collected with the scripted expert
+  // the first time (seeds 0..demos-1) and cached under <out_dir>/data/.
+  std::string dataset(const std::string& task, const std::string& variant, fm::ConfigSet configs,
+                      int demos);
+
+  // Trains the cell's policy with the budget's TrainConfig preset, evaluates it in e and in g_r
+  // (budget().eval_episodes each, evaluation seeds disjoint from the demonstrations), appends
+  // one record to <out_dir>/metrics.jsonl and, for seed 0, renders rollouts of the policy.
+  CellResult run_cell(const CellSpec& spec);
+
+  // Elapsed wall time since construction.
+  double seconds() const;
+
+ private:
+  std::filesystem::path out_;
+  Budget budget_;
+  std::string name_;
+  double t0_;
+};
+
+// Mean ± spread over seeds of the cells of one (task, variant, configs, demos, method).
+struct Aggregate {
+  Spread e, gr, total;
+};
+Aggregate aggregate(const std::vector<CellResult>& cells);
+
+// Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png.
+void render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
+                           const std::string& prefix, int size = 256);
+
+// The experiments of the paper; each writes its tables, figures and renders under `out_dir`.
+void run_table1(const std::filesystem::path& out_dir, const Budget& budget);
+void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget);
+void run_spatial(const std::filesystem::path& out_dir, const Budget& budget);
+void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget);
+void run_pusht(const std::filesystem::path& out_dir, const Budget& budget);
+
+}  // namespace symflow::exp
+
+namespace symflow::exp {
+
+// Success (mean of e and g_r) against the number of demonstrations, for every method of the
+// budget: runs the cells, writes <stem>.md/.csv/.json and the figure <stem>.png/.svg, and
+// returns the table.
+Table demo_sweep(Experiment& x, const std::string& task, const std::string& variant,
+                 fm::ConfigSet configs, const std::vector<int>& counts,
+                 const std::filesystem::path& stem, const std::string& title);
+
+// One data set per row, every method as columns "<method> e / g_r": a zero-shot or
+// fixed-data comparison. Writes <stem>.* and a bar figure.
+Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
+                        const std::vector<std::string>& row_labels,
+                        const std::filesystem::path& stem, const std::string& title);
+
+}  // namespace symflow::exp

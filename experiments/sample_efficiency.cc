@@ -1,0 +1,21 @@
+// Sample efficiency in the shared-data regime: demonstrations from both e and g_r, success
+// against the number of demonstrations for every task. The paper reports about a 2x gain of the
+// symmetry-informed methods over the baseline.
+#include <cstdio>
+
+#include "experiments/experiment.h"
+
+namespace symflow::exp {
+
+void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget) {
+  Experiment x(out_dir, budget, "sample_efficiency");
+  for (const std::string task : {"reach", "box_lift", "cabinet_open", "can_in_bowl"}) {
+    Table t = demo_sweep(x, task, "", fm::ConfigSet::kBoth, budget.demo_counts,
+                         out_dir / ("sample_efficiency_" + task),
+                         "Sample efficiency, " + task + " (demonstrations from e and g_r, " +
+                             budget.name + " budget)");
+    std::printf("Sample efficiency, %s:\n%s\n", task.c_str(), t.markdown().c_str());
+  }
+}
+
+}  // namespace symflow::exp

@@ -1,0 +1,97 @@
+// Table I of the paper: zero-shot mirror transfer. Demonstrations come from the original
+// configuration `e` only; every method is trained on them with several seeds and evaluated in
+// `e` and in its mirror image `g_r`. A symmetry-agnostic policy has never seen g_r; the
+// symmetry-informed ones should transfer.
+#include <cstdio>
+#include <map>
+
+#include "experiments/experiment.h"
+
+namespace symflow::exp {
+
+namespace {
+
+// The paper's Table I: success e / g_r / total per method and task.
+struct PaperRow {
+  const char* method;
+  double box[3];
+  double cabinet[3];
+};
+constexpr PaperRow kPaper[] = {
+    {"baseline", {0.59, 0.00, 0.29}, {0.89, 0.00, 0.44}},
+    {"symaug", {0.63, 0.67, 0.65}, {0.90, 0.88, 0.89}},
+    {"equivreg", {0.70, 0.72, 0.71}, {0.85, 0.87, 0.86}},
+    {"equivnet", {0.67, 0.66, 0.67}, {0.87, 0.83, 0.85}},
+};
+
+std::string fmt3(const double v[3]) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.2f / %.2f / %.2f", v[0], v[1], v[2]);
+  return b;
+}
+
+}  // namespace
+
+void run_table1(const std::filesystem::path& out_dir, const Budget& budget) {
+  Experiment x(out_dir, budget, "table1");
+  const std::vector<std::string> tasks = {"box_lift", "cabinet_open"};
+  std::map<std::pair<std::string, std::string>, Aggregate> agg;  // (task, method)
+  for (const auto& task : tasks) {
+    for (const auto& m : budget.methods) {
+      std::vector<CellResult> cells;
+      for (int s = 0; s < budget.seeds; ++s)
+        cells.push_back(x.run_cell(
+            {task, "", fm::ConfigSet::kE, budget.demos, fm::parse_method(m), uint64_t(s)}));
+      agg[{task, m}] = aggregate(cells);
+    }
+  }
+
+  Table t;
+  t.header = {"method", "box_lift e", "box_lift g_r", "box_lift total", "cabinet_open e",
+              "cabinet_open g_r", "cabinet_open total", "paper box_lift e / g_r / total",
+              "paper cabinet_open e / g_r / total"};
+  for (const auto& m : budget.methods) {
+    std::vector<std::string> row = {m};
+    for (const auto& task : tasks) {
+      const Aggregate& a = agg[{task, m}];
+      row.push_back(format_spread(a.e));
+      row.push_back(format_spread(a.gr));
+      row.push_back(format_spread(a.total));
+    }
+    for (const auto& p : kPaper)
+      if (m == p.method) {
+        row.push_back(fmt3(p.box));
+        row.push_back(fmt3(p.cabinet));
+      }
+    row.resize(t.header.size());
+    t.rows.push_back(row);
+  }
+  t.write(out_dir / "table1");
+
+  FigureSpec fig;
+  fig.title = "Zero-shot mirror transfer (" + budget.name + " budget, " +
+              std::to_string(budget.seeds) + " seeds x " + std::to_string(budget.eval_episodes) +
+              " rollouts per configuration)";
+  fig.ylabel = "success rate";
+  fig.bars = true;
+  fig.categories = {"box_lift e", "box_lift g_r", "cabinet_open e", "cabinet_open g_r"};
+  std::vector<Series> series;
+  for (const auto& m : budget.methods) {
+    Series s{m, {}, {}, {}};
+    int i = 0;
+    for (const auto& task : tasks) {
+      const Aggregate& a = agg[{task, m}];
+      for (const Spread* sp : {&a.e, &a.gr}) {
+        s.x.push_back(i++);
+        s.y.push_back(sp->mean);
+        s.err.push_back(sp->std);
+      }
+    }
+    series.push_back(s);
+  }
+  plot(out_dir / "table1", fig, series);
+  std::printf("Table I (%s budget, %.0f s):\n%s", budget.name.c_str(), x.seconds(),
+              t.markdown().c_str());
+}
+
+}  // namespace symflow::exp
