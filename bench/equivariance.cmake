@@ -8,3 +8,8 @@ if(TARGET equivariance AND TARGET nn AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/equi
   add_executable(bench_equivariance_elinear ${CMAKE_CURRENT_SOURCE_DIR}/equivariance_elinear.cc)
   target_link_libraries(bench_equivariance_elinear PRIVATE equivariance nn OpenMP::OpenMP_CXX)
 endif()
+foreach(t bench_equivariance_commutant bench_equivariance_elinear)
+  if(TARGET ${t} AND SYMFLOW_EQ_WARNING_FIX)
+    target_compile_options(${t} PRIVATE ${SYMFLOW_EQ_WARNING_FIX})
+  endif()
+endforeach()

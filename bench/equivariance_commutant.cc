@@ -38,6 +38,18 @@ Representation task_rep(const GroupPtr& G, int n) {
 
 int main(int argc, char** argv) {
   const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
+  const bool big = argc > 1 && std::strcmp(argv[1], "--big") == 0;
+  if (big) {
+    // SPQR on larger signed-permutation constraints only (N = 65536 and 262144).
+    std::printf(
+        "| G | rho_in | rho_out | N = n_in n_out | method | dim | max residual | seconds |\n");
+    std::printf("|---|---|---|---|---|---|---|---|\n");
+    for (int n : {256, 512}) {
+      auto r = task_rep(c2(), n);
+      row("C2", r, r, CommutantMethod::kSparse);
+    }
+    return 0;
+  }
   std::printf(
       "| G | rho_in | rho_out | N = n_in n_out | method | dim | max residual | seconds |\n");
   std::printf("|---|---|---|---|---|---|---|---|\n");

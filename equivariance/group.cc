@@ -8,6 +8,13 @@
 namespace symflow::eq {
 namespace {
 
+// prefix + n, written with append (GCC 12 raises a false -Wrestrict on "C" + std::to_string(n)).
+std::string cat(const char* prefix, int n) {
+  std::string s(prefix);
+  s += std::to_string(n);
+  return s;
+}
+
 // Closes a set of generators under multiplication by breadth-first search. `mul(a, b)` returns
 // the product of two element values, `key(v)` a totally ordered key. Returns the element values
 // (identity first) and the generator-multiplication table children[j][e] = index of gen_j * e.
@@ -242,7 +249,7 @@ std::string Group::element_name(int e) const {
   std::string s;
   for (int x = e; x != 0; x = parent_[x]) {
     if (!s.empty()) s += "*";
-    s += "s" + std::to_string(parent_gen_[x]);
+    s += cat("s", parent_gen_[x]);
   }
   return s + " (element " + std::to_string(e) + ")";
 }
@@ -257,7 +264,7 @@ GroupPtr cyclic(int n) {
   if (n < 1) throw std::invalid_argument("cyclic: n = " + std::to_string(n) + " must be >= 1");
   std::vector<int> rot(n);
   for (int i = 0; i < n; ++i) rot[i] = (i + 1) % n;
-  return Group::from_permutations("C" + std::to_string(n), {rot});
+  return Group::from_permutations(cat("C", n), {rot});
 }
 
 GroupPtr c2() { return cyclic(2); }
@@ -272,7 +279,7 @@ GroupPtr dihedral(int n) {
   if (n == 2) {  // D2 = Klein four: act on 4 points so the action is faithful
     return Group::from_permutations("D2", {{1, 0, 3, 2}, {2, 3, 0, 1}});
   }
-  return Group::from_permutations("D" + std::to_string(n), {rot, ref});
+  return Group::from_permutations(cat("D", n), {rot, ref});
 }
 
 GroupPtr klein_four() { return Group::from_permutations("K4", {{1, 0, 3, 2}, {2, 3, 0, 1}}); }
@@ -286,7 +293,7 @@ GroupPtr symmetric(int n) {
   }
   std::swap(t[0], t[1]);
   if (n == 2) return Group::from_permutations("S2", {t});
-  return Group::from_permutations("S" + std::to_string(n), {t, c});
+  return Group::from_permutations(cat("S", n), {t, c});
 }
 
 GroupPtr direct_product(const GroupPtr& a, const GroupPtr& b) {

@@ -43,7 +43,8 @@ ELinear<T>::ELinear(const Representation& in, const Representation& out, nn::Rng
     const int mi = in_->multiplicity(i), mo = out_->multiplicity(i);
     if (mi == 0 || mo == 0) continue;
     Block b{static_cast<int>(i), irs[i].dim(), irs[i].endo_dim, mi, mo, nullptr, {}};
-    const std::string name = "w" + std::to_string(i);
+    std::string name("w");  // (appended: GCC 12 raises a false -Wrestrict on "w" + to_string)
+    name += std::to_string(i);
     if (b.d == 1 && b.e == 1) {
       b.coef = &this->add_param(name, ad::Shape{mo, mi});
     } else {

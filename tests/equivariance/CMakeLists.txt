@@ -4,3 +4,9 @@ symflow_test(equivariance_commutant_test SOURCES commutant_test.cc LIBS equivari
 if(TARGET nn AND TARGET autodiff)
   symflow_test(equivariance_layers_test SOURCES layers_test.cc LIBS equivariance TIMEOUT 120)
 endif()
+# See equivariance/CMakeLists.txt (a false positive in GCC 12's AVX-512 header).
+foreach(t equivariance_group_test equivariance_commutant_test equivariance_layers_test)
+  if(TARGET ${t} AND SYMFLOW_EQ_WARNING_FIX)
+    target_compile_options(${t} PRIVATE ${SYMFLOW_EQ_WARNING_FIX})
+  endif()
+endforeach()
