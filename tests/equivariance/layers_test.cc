@@ -9,6 +9,7 @@
 #include <random>
 
 #include "autodiff/gradcheck.h"
+#include "equivariance/check.h"
 #include "equivariance/commutant.h"
 #include "equivariance/irreps.h"
 #include "equivariance/rep_parser.h"
@@ -258,6 +259,29 @@ TEST(ETransformer, InvariantConditioningKeepsEquivariance) {
   };
   RowMat X = random_rows(2 * 4, in.dim(), 15);
   EXPECT_LT(equivariance_error<double>(f, in, out, X, {2, 4, in.dim()}), 1e-12);
+}
+
+TEST(EquivarianceCheck, PublicUtilityAgreesAndDetectsViolations) {
+  auto G = dihedral(4);
+  auto in = parse_representation(G, "defining+irrep4"),
+       out = parse_representation(G, "irrep4+trivial");
+  nn::Rng rng(30);
+  EMLP<double> net(in, out, rng, {.hidden_copies = 2, .layers = 2});
+  auto f = [&](const RowMatrix& X) {
+    Net<double> g = [&](ad::Tape<double>&, ad::Var<double> x) { return net.forward(x); };
+    return run<double>(g, X, {X.rows(), X.cols()});
+  };
+  RowMatrix X = random_rows(4, in.dim(), 31);
+  EXPECT_LT(equivariance_error(f, in, out, X).max_abs, 1e-12);
+  // Adding a fixed non-invariant offset breaks equivariance.
+  auto broken = [&](const RowMatrix& X2) {
+    RowMatrix Y = f(X2);
+    Y.col(0).array() += 0.5;
+    return Y;
+  };
+  EquivarianceError e = equivariance_error(broken, in, out, X);
+  EXPECT_GT(e.max_abs, 0.1);
+  EXPECT_NE(e.worst_element, 0);
 }
 
 // ---- Gradient checks -------------------------------------------------------------------------
