@@ -159,8 +159,8 @@ Metadata load_params(const std::string& path, const ParamList<T>& params) {
 }
 
 template <class T>
-void save_checkpoint(const std::string& path, const ParamList<T>& params, Optimizer<T>* opt,
-                     EMA<T>* ema, const Metadata& meta) {
+void save_checkpoint(const std::string& path, const ParamList<T>& params,
+                     NoDeduce<Optimizer<T>>* opt, NoDeduce<EMA<T>>* ema, const Metadata& meta) {
   SafeTensors st;
   st.metadata() = meta;
   put_params(st, params, "model.");
@@ -170,8 +170,8 @@ void save_checkpoint(const std::string& path, const ParamList<T>& params, Optimi
 }
 
 template <class T>
-Metadata load_checkpoint(const std::string& path, const ParamList<T>& params, Optimizer<T>* opt,
-                         EMA<T>* ema) {
+Metadata load_checkpoint(const std::string& path, const ParamList<T>& params,
+                         NoDeduce<Optimizer<T>>* opt, NoDeduce<EMA<T>>* ema) {
   SafeTensors st = SafeTensors::load(path);
   get_params(st, params, "model.");
   if (opt) get_optimizer(st, *opt);

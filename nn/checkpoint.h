@@ -20,6 +20,7 @@
 
 #include <map>
 #include <string>
+#include <type_traits>
 
 #include "nn/optim.h"
 #include "nn/safetensors.h"
@@ -27,6 +28,10 @@
 namespace symflow::nn {
 
 using Metadata = std::map<std::string, std::string>;
+
+// T is deduced from the parameter list alone, so that an AdamW<float>* or a nullptr converts.
+template <class X>
+using NoDeduce = std::type_identity_t<X>;
 
 // Stores each parameter's value as prefix + Param::name.
 template <class T>
@@ -60,10 +65,10 @@ Metadata load_params(const std::string& path, const ParamList<T>& params);
 
 // A full training checkpoint (opt and ema may be null). load_checkpoint returns the metadata.
 template <class T>
-void save_checkpoint(const std::string& path, const ParamList<T>& params, Optimizer<T>* opt,
-                     EMA<T>* ema, const Metadata& meta = {});
+void save_checkpoint(const std::string& path, const ParamList<T>& params,
+                     NoDeduce<Optimizer<T>>* opt, NoDeduce<EMA<T>>* ema, const Metadata& meta = {});
 template <class T>
-Metadata load_checkpoint(const std::string& path, const ParamList<T>& params, Optimizer<T>* opt,
-                         EMA<T>* ema);
+Metadata load_checkpoint(const std::string& path, const ParamList<T>& params,
+                         NoDeduce<Optimizer<T>>* opt, NoDeduce<EMA<T>>* ema);
 
 }  // namespace symflow::nn

@@ -228,7 +228,7 @@ TEST(Checkpoint, ResumeIsBitExactForAdamWAndEMA) {
   };
   train(a, opt, ema, 0, 6);
   const std::string path = temp_path("resume.safetensors");
-  save_checkpoint<float>(path, a.params(), &opt, &ema, {{"epoch", "1"}});
+  save_checkpoint(path, a.params(), &opt, &ema, {{"epoch", "1"}});
   train(a, opt, ema, 6, 12);
 
   ToyTrainer r;
@@ -250,7 +250,7 @@ TEST(Checkpoint, ResumeIsBitExactForAdamWAndEMA) {
   // The wrong optimiser kind is refused by name.
   ToyTrainer s;
   SGD<float> sgd(s.params(), {.momentum = 0.9});
-  std::string e = error_of([&] { load_checkpoint<float>(path, s.params(), &sgd, nullptr); });
+  std::string e = error_of([&] { load_checkpoint(path, s.params(), &sgd, nullptr); });
   EXPECT_NE(e.find("optimiser kind 'adamw' in the file vs 'sgd' expected"), std::string::npos) << e;
 }
 
