@@ -3,9 +3,9 @@
 // is two (n/2 x n/2) GEMMs, half the multiply-adds of nn::Linear(n, n).
 // Usage: bench_equivariance_elinear [rows=256] [reps=30]
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <vector>
 
 #include "equivariance/layers.h"
@@ -15,15 +15,22 @@ using namespace symflow;
 
 namespace {
 
+// CPU time of the calling thread: with OMP_NUM_THREADS=1 it is the work of one step, and it is
+// far less disturbed by other jobs on a shared machine than wall-clock time.
+double thread_ms() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
 template <class F>
 double median_ms(F f, int reps) {
   for (int i = 0; i < 5; ++i) f();
   std::vector<double> t;
   for (int i = 0; i < reps; ++i) {
-    auto t0 = std::chrono::steady_clock::now();
+    const double t0 = thread_ms();
     f();
-    t.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    t.push_back(thread_ms() - t0);
   }
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];
@@ -35,7 +42,8 @@ int main(int argc, char** argv) {
   const int rows = argc > 1 ? std::atoi(argv[1]) : 256;
   const int reps = argc > 2 ? std::atoi(argv[2]) : 30;
   auto G = eq::c2();
-  std::printf("rows = %d, median of %d steps (forward + backward), float\n\n", rows, reps);
+  std::printf("rows = %d, median thread CPU time of %d steps (forward + backward), float\n\n", rows,
+              reps);
   std::printf(
       "| width | Linear ms | ELinear ms | ratio | Linear+act x3 ms | ELinear+EPointwise x3 ms | "
       "ratio | MACs ratio |\n");

@@ -355,3 +355,35 @@ TEST(GradCheck, NormAndMLPAndTransformer) {
 
 }  // namespace
 }  // namespace symflow::eq
+
+namespace symflow::eq {
+namespace {
+
+TEST(GradCheck, PointwiseInputGradientAndAttention) {
+  auto G = dihedral(3);
+  auto hid = multiple(regular(G), 2);
+  // EPointwise has no parameters: check the gradient with respect to its input (held in a Param).
+  {
+    EPointwise<double> act(hid, ad::Act::kTanh);
+    ad::Param<double> x("x", {3, hid.dim()});
+    ad::randomize(x, 40);
+    RowMat Wt = random_rows(3, hid.dim(), 41);
+    ad::GradCheckResult r = ad::gradcheck(
+        [&](ad::Tape<double>& t) {
+          return ad::sum(ad::mul(act.forward(t.param(x)), t.constant(Wt.data(), {3, hid.dim()})));
+        },
+        {&x});
+    EXPECT_TRUE(r.passed()) << r.summary();
+  }
+  {
+    nn::Rng rng(42);
+    EMultiHeadAttention<double> attn(hid, 2, rng);
+    RowMat X = random_rows(2 * 3, hid.dim(), 43);
+    expect_gradcheck(attn, [&](ad::Tape<double>& t) {
+      return ad::sum(ad::square(attn.forward(t.input(X.data(), {2, 3, hid.dim()}))));
+    });
+  }
+}
+
+}  // namespace
+}  // namespace symflow::eq
