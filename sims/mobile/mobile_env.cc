@@ -285,11 +285,11 @@ Image MobileEnv::render(int width, int height) const {
   // the thread that uses it).
   if (!renderer_ || renderer_->width() != width || renderer_->height() != height)
     renderer_ = std::make_unique<MujocoRenderer>(model_.get(), width, height);
-  // Looking back at the robot from beyond the table, on the sagittal plane, so that a g_r
-  // frame is the left-right mirror image of its e frame.
+  // From behind and above the robot, on the sagittal plane, so that a g_r frame is the
+  // left-right mirror image of its e frame and the workspace is not hidden by the scene.
   FreeCamera cam;
-  cam.azimuth = 180, cam.elevation = -32, cam.distance = 2.6;
-  cam.lookat[0] = 0.45, cam.lookat[1] = 0, cam.lookat[2] = 0.75;
+  cam.azimuth = 0, cam.elevation = -55, cam.distance = 2.3;
+  cam.lookat[0] = 0.55, cam.lookat[1] = 0, cam.lookat[2] = 0.7;
   return renderer_->render(data_, cam);
 }
 
