@@ -64,16 +64,17 @@ ELinear<T>::ELinear(const Representation& in, const Representation& out, nn::Rng
   }
   if (options.bias && out_->multiplicity(0) > 0)
     bias_ = &this->add_param("bias", ad::Shape{out_->multiplicity(0)});
+  who_ = "ELinear(" + in.name() + " -> " + out.name() + ")";
 }
 
 template <class T>
 ad::Var<T> ELinear<T>::forward(ad::Var<T> x) {
   const ad::Shape shape = x.shape();
-  ad::Var<T> rows =
-      rows_of(x, in_->dim(), "ELinear(" + in_->rep().name() + " -> " + out_->rep().name() + ")");
+  ad::Var<T> rows = rows_of(x, in_->dim(), who_);
   ad::Tape<T>& tape = *x.tape;
   const int64_t R = rows.shape()[0];
-  std::vector<ad::Var<T>> outs;
+  std::vector<ad::Var<T>>& outs = outs_;  // reused: no allocation after the first step
+  outs.clear();
   size_t bi = 0;
   for (int i = 0; i < out_->num_irreps(); ++i) {
     const int64_t width = int64_t(out_->irrep_dim(i)) * out_->multiplicity(i);

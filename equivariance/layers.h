@@ -29,6 +29,7 @@
 #pragma once
 
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "equivariance/fourier.h"
@@ -72,6 +73,8 @@ class ELinear : public nn::UnaryModule<T> {
   std::shared_ptr<const FourierBasis> in_, out_;
   std::vector<Block> blocks_;              // irreps present in both
   ad::Param<T>* bias_ = nullptr;           // (M_0 of out)
+  std::string who_;                        // for error messages
+  std::vector<ad::Var<T>> outs_;           // per-irrep outputs of forward(), reused
   Eigen::MatrixXd fourier_weight() const;  // out.dim x in.dim in Fourier coordinates
 };
 
