@@ -106,14 +106,15 @@ void TrainConfig::validate() const {
 }
 
 // One list of fields drives both directions of the JSON conversion.
-#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                            \
-  X(symaug_mode)                                                                               \
-  X(equivreg_lambda) X(equivnet_arch) X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) \
-      X(width) X(depth) X(time_dim) X(time_scale) X(film) X(act) X(time_sampling)              \
-          X(integration_steps) X(norm_symmetric) X(val_fraction) X(only_successful) X(steps)   \
-              X(batch_size) X(lr) X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr)  \
-                  X(grad_clip) X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every)   \
-                      X(val_every) X(checkpoint_every) X(budget)
+#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                           \
+  X(symaug_mode)                                                                              \
+  X(equivreg_lambda)                                                                          \
+  X(equivnet_arch) X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) X(width) X(depth) \
+      X(time_dim) X(time_scale) X(film) X(act) X(time_sampling) X(integration_steps)          \
+          X(norm_symmetric) X(val_fraction) X(only_successful) X(steps) X(batch_size) X(lr)   \
+              X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr) X(grad_clip)        \
+                  X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every) X(val_every)  \
+                      X(checkpoint_every) X(budget)
 
 nlohmann::json to_json(const TrainConfig& c) {
   nlohmann::json j;
