@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <stdexcept>
@@ -176,12 +177,13 @@ Aggregate aggregate(const std::vector<CellResult>& cells) {
   return {spread_of(e), spread_of(gr), spread_of(tot)};
 }
 
-void render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
-                           const std::string& prefix, int size) {
+bool render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
+                           const std::string& prefix, int size, int max_frames) {
   fm::Policy policy = fm::Policy::load(run_dir);
   auto env = fm::make_task_env(policy.model().task, policy.model().variant);
   env->reset(seed, config);
   policy.reset(1, seed);
+  const int every = std::max(1, (env->max_steps() + max_frames - 1) / std::max(1, max_frames));
   std::vector<double> obs(env->obs_dim()), act(env->act_dim());
   std::vector<sims::Image> frames;
   frames.push_back(env->render(size, size));
@@ -190,10 +192,11 @@ void render_policy_rollout(const std::string& run_dir, sims::Config config, uint
     env->observe(obs.data());
     policy.act(obs.data(), act.data());
     r = env->step(act.data());
-    frames.push_back(env->render(size, size));
+    if (r.done || env->steps() % every == 0) frames.push_back(env->render(size, size));
   } while (!r.done);
-  sims::write_gif(prefix + ".gif", frames, 1.0 / env->control_dt());
+  sims::write_gif(prefix + ".gif", frames, 1.0 / (env->control_dt() * every));
   sims::write_png(prefix + ".png", sims::make_strip(frames, 8));
+  return r.success;
 }
 
 }  // namespace symflow::exp

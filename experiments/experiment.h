@@ -92,9 +92,11 @@ struct Aggregate {
 };
 Aggregate aggregate(const std::vector<CellResult>& cells);
 
-// Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png.
-void render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
-                           const std::string& prefix, int size = 256);
+// Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png, keeping
+// at most `max_frames` evenly spaced frames (software rendering costs tens of ms a frame).
+// Returns whether the rollout succeeded.
+bool render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
+                           const std::string& prefix, int size = 192, int max_frames = 60);
 
 // The experiments of the paper; each writes its tables, figures and renders under `out_dir`.
 void run_table1(const std::filesystem::path& out_dir, const Budget& budget);

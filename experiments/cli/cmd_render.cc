@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "experiments/cli/command.h"
+#include "experiments/experiment.h"
 #include "sims/env.h"
 #include "sims/video.h"
 
@@ -28,10 +29,15 @@ struct RenderArgs {
 };
 
 void run_render(const RenderArgs& a) {
-  if (!a.policy.empty())
-    throw std::invalid_argument(
-        "render --policy: rendering a trained policy is not available "
-        "yet; omit --policy to render the scripted expert");
+  if (!a.policy.empty()) {
+    // A trained policy: its run folder names the task and variant.
+    const sims::Config cfg = sims::parse_config(a.config);
+    const bool ok = exp::render_policy_rollout(a.policy, cfg, a.seed, a.out, a.size, 10000);
+    std::printf("policy %s config %s seed %llu: %s -> %s.gif, %s.png\n", a.policy.c_str(),
+                sims::config_name(cfg), static_cast<unsigned long long>(a.seed),
+                ok ? "success" : "no success", a.out.c_str(), a.out.c_str());
+    return;
+  }
   if (a.size < 16 || a.size > 2048)
     throw std::invalid_argument("render --size " + std::to_string(a.size) +
                                 ": expected 16..2048 pixels");
@@ -60,13 +66,13 @@ void run_render(const RenderArgs& a) {
 Register reg("render", [](CLI::App& app) {
   auto args = std::make_shared<RenderArgs>();
   auto* cmd = app.add_subcommand("render", "Render an expert episode to PREFIX.gif and PREFIX.png");
-  cmd->add_option("--task", args->task, "Task name (pusht, reach, box_lift, ...)")->required();
+  cmd->add_option("--task", args->task, "Task name (pusht, reach, box_lift, ...); ignored with --policy");
   cmd->add_option("--variant", args->variant, "Task variant (default: the task's default)");
   cmd->add_option("--config", args->config, "Configuration: e or g_r")->capture_default_str();
   cmd->add_option("--seed", args->seed, "Episode seed")->capture_default_str();
   cmd->add_option("--out", args->out, "Output prefix: writes PREFIX.gif and PREFIX.png")
       ->required();
-  cmd->add_option("--policy", args->policy, "Run folder of a trained policy (not available yet)");
+  cmd->add_option("--policy", args->policy, "Run folder of a trained policy: render it instead of the expert");
   cmd->add_option("--size", args->size, "Frame width and height in pixels")->capture_default_str();
   cmd->add_option("--strip", args->strip, "Frames in the PNG strip")->capture_default_str();
   cmd->add_option("--columns", args->columns, "Strip frames per row (0: one row)")
