@@ -418,3 +418,31 @@ TEST(Policy, RecedingHorizonAndRunFolderOnToyReach) {
   q.act(obs0, act0);
   for (int i = 0; i < 4; ++i) EXPECT_EQ(first[i], act0[i]);  // same seed, same first chunk
 }
+
+#ifdef SYMFLOW_FM_HAVE_EMLP
+// The EMLP velocity of equivnet (equivariance/layers.h): with random weights, mirrored inputs and
+// noise give the mirrored chunk up to float rounding of its change of basis; a plain MLP does not.
+TEST(Sampler, EmlpEquivnetSamplesEquivariantly) {
+  for (const char* arch : {"emlp", "mlp"}) {
+    fm::TrainConfig c = toy_config(fm::Method::kEquivNet);
+    if (std::string(arch) == "mlp") c.method = fm::Method::kBaseline;
+    c.equivnet_arch = "emlp";
+    auto m = std::make_shared<fm::PolicyModel>();
+    m->config = c;
+    m->obs_names = {"x1", "x2"};
+    m->act_names = {"a1", "a2"};
+    m->obs_reflection = {{0, 1}, {-1, 1}};
+    m->act_reflection = {{0, 1}, {-1, 1}};
+    m->obs_norm = fm::Normalizer::identity(2);
+    m->act_norm = fm::Normalizer::identity(2);
+    m->build_field();
+    fm::Policy p(m);
+    double err = sampler_equivariance_error(p);
+    std::printf("[untrained %s] sampler equivariance error %.2e\n", arch, err);
+    if (std::string(arch) == "emlp")
+      EXPECT_LT(err, 1e-5);
+    else
+      EXPECT_GT(err, 1e-4);
+  }
+}
+#endif
