@@ -114,6 +114,10 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
   fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name);
   cfg.method = spec.method;
   cfg.seed = spec.seed;
+  // The network predicts the clean chunk (TrainConfig::output): with the velocity output the
+  // noise survived into the sampled chunks and no policy succeeded on box_lift or cabinet_open
+  // (0/20 in e, even after 20000 steps); with "clean" a quick baseline opens the cabinet 11/20.
+  cfg.output = "clean";
   fm::TrainOptions topt;
   topt.progress = ::isatty(2);
   double t = now_seconds();

@@ -85,6 +85,8 @@ void TrainConfig::validate() const {
   if (pred_horizon < 1) bad("pred_horizon", "must be >= 1");
   if (action_horizon < 1 || action_horizon > pred_horizon)
     bad("action_horizon", "must be in [1, pred_horizon]");
+  if (output != "clean" && output != "velocity")
+    bad("output", "'" + output + "' is not available (clean, velocity)");
   if (arch != "mlp") bad("arch", "'" + arch + "' is not available (mlp)");
   if (width < 1 || depth < 1) bad("width/depth", "must be >= 1");
   if (time_dim < 4 || time_dim % 2) bad("time_dim", "must be even and >= 4");
@@ -110,7 +112,7 @@ void TrainConfig::validate() const {
   X(symaug_mode)                                                                              \
   X(equivreg_lambda)                                                                          \
   X(equivnet_arch) X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) X(width) X(depth) \
-      X(time_dim) X(time_scale) X(film) X(act) X(time_sampling) X(integration_steps)          \
+      X(time_dim) X(time_scale) X(film) X(output) X(act) X(time_sampling) X(integration_steps)          \
           X(norm_symmetric) X(val_fraction) X(only_successful) X(steps) X(batch_size) X(lr)   \
               X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr) X(grad_clip)        \
                   X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every) X(val_every)  \

@@ -50,6 +50,16 @@ struct TrainConfig {
   int depth = 3;              // hidden layers
   int time_dim = 64;          // sinusoidal time-embedding size
   double time_scale = 100.0;  // k in [0, 1] is multiplied by this before the embedding
+  // What the network's output means. "clean": it predicts the clean chunk a1_hat and the
+  // velocity is derived as v = (a1_hat - a_k) / max(1 - k, 0.05), the exact velocity of the flow
+  // a_k = (1 - k) a0 + k a1 given a1. The network then never has to carry the noise a_k from its
+  // input through the hidden layers to its output (with T_p d_act = 320 inputs and a hidden width
+  // of 128-256 the "velocity" parametrisation left most of the noise in the samples: sample error
+  // 0.85 vs 0.076 in normalised units on cabinet_open). "velocity": the output is v itself.
+  // The loss is the same flow-matching loss on v either way. "velocity" stays the default: on
+  // the bimodal toy of the tests "clean" is worse (it must average the modes at small k); the
+  // experiments on the robot tasks use "clean" (experiments/experiment.cc).
+  std::string output = "velocity";
   bool film = false;          // FiLM: the time embedding and observations scale and shift the
                               // hidden layers instead of being concatenated to the input
   std::string act = "silu";   // activation of the hidden layers

@@ -1,6 +1,8 @@
 // Velocity-field networks.
 #include "flowmatch/velocity.h"
 
+#include <algorithm>
+
 #include <stdexcept>
 
 namespace symflow::fm {
@@ -23,6 +25,7 @@ ad::Var<float> apply_rep(ad::Var<float> x, const eq::SignedPerm& p) {
 
 MLPVelocity::MLPVelocity(int obs_size, int chunk_size, const TrainConfig& c, nn::Rng& rng)
     : film_(c.film),
+      clean_(c.output == "clean"),
       act_(ad::parse_act(c.act)),
       temb_(c.time_dim, nn::SinusoidalOptions{.scale = c.time_scale}) {
   add_module("time_embedding", &temb_);
@@ -49,6 +52,21 @@ MLPVelocity::MLPVelocity(int obs_size, int chunk_size, const TrainConfig& c, nn:
 }
 
 ad::Var<float> MLPVelocity::forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) {
+  ad::Var<float> out = raw_forward(obs, a, k);  // (B, chunk)
+  if (!clean_) return out;
+  // v = (a1_hat - a_k) / max(1 - k, 0.05): one positive scalar per row, so the map from a1_hat
+  // to v is linear in a_k with a scalar factor and the C2 average stays exactly equivariant.
+  const int64_t B = out.shape()[0];
+  const float* kv = k.value();
+  ad::Tape<float>& tape = *out.tape;
+  std::vector<float>& w = inv_one_minus_k_;
+  w.resize(size_t(B));
+  for (int64_t i = 0; i < B; ++i) w[size_t(i)] = 1.0f / std::max(1.0f - kv[i], 0.05f);
+  ad::Var<float> scale = tape.constant(w.data(), {B});
+  return ad::mul_col(ad::sub(out, a), scale);
+}
+
+ad::Var<float> MLPVelocity::raw_forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) {
   ad::Var<float> e = temb_.forward(k);  // (B, time_dim)
   if (!film_) return mlp_->forward(ad::concat({obs, a, e}, 1));
   ad::Var<float> cond = ad::concat({obs, e}, 1);  // (B, obs_size + time_dim)

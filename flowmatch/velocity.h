@@ -38,12 +38,15 @@ class MLPVelocity : public VelocityField {
   ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override;
 
  private:
+  ad::Var<float> raw_forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k);
   bool film_;
+  bool clean_;  // output = "clean": the MLP predicts the clean chunk (see TrainConfig::output)
   ad::Act act_;
   nn::SinusoidalTimeEmbedding<float> temb_;
   std::unique_ptr<nn::MLP<float>> mlp_;          // concatenation mode
   std::unique_ptr<nn::Linear<float>> in_, out_;  // FiLM mode
   std::vector<std::unique_ptr<nn::Linear<float>>> hidden_, film_layers_;
+  std::vector<float> inv_one_minus_k_;  // (B) scratch of forward(), reused across calls
 };
 
 // The C2 average of an inner field f: v(a, x, k) = 1/2 (f(a, x, k) + g f(g a, g x, k)).

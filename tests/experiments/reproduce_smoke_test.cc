@@ -56,10 +56,20 @@ size_t expect_metrics(const fs::path& dir) {
   return n;
 }
 
+// Each test has its own folder (CTest runs them as separate processes, possibly at once).
 class ReproduceSmoke : public ::testing::Test {
  protected:
-  static fs::path root() { return fs::temp_directory_path() / "symflow_reproduce_smoke"; }
-  static void SetUpTestSuite() { fs::remove_all(root()); }
+  void SetUp() override {
+    root_ = fs::temp_directory_path() /
+            (std::string("symflow_reproduce_smoke_") +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(root_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(root_);
+  }
+  fs::path root() const { return root_; }
+  fs::path root_;
 };
 
 TEST_F(ReproduceSmoke, Table1) {
