@@ -159,9 +159,9 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
   }
   const std::string png = fs::path(base + ".png").filename().string();
   const std::string svg = fs::path(base + ".svg").filename().string();
-  gp << "set terminal pngcairo size 900,540 font 'sans,11'\nset output " << gp_quote(png) << "\n"
+  gp << "set terminal pngcairo noenhanced size 900,540 font 'sans,11'\nset output " << gp_quote(png) << "\n"
      << cmd.str() << "\n"
-     << "set terminal svg size 900,540 dynamic\nset output " << gp_quote(svg) << "\n"
+     << "set terminal svg noenhanced size 900,540 dynamic\nset output " << gp_quote(svg) << "\n"
      << cmd.str() << "\nunset output\n";
   write_file_atomic(base + ".gp", gp.str());
   const fs::path dir = fs::path(base).has_parent_path() ? fs::path(base).parent_path() : fs::path(".");
