@@ -2,11 +2,11 @@
 // Built only when flowmatch has its learning core (autodiff and nn present).
 #ifdef SYMFLOW_FM_HAVE_LEARNING
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <string>
 
 #include "experiments/cli/command.h"
+#include "experiments/report.h"
 #include "flowmatch/evaluate.h"
 
 namespace {
@@ -45,13 +45,7 @@ symflow::cli::Register reg("eval", [](CLI::App& app) {
       j["run"] = args->run;
       j["config"] = args->config;
       j["seed"] = args->seed;
-      const std::string tmp = args->json + ".tmp";
-      {
-        std::ofstream f(tmp);
-        if (!f) throw std::runtime_error(tmp + ": cannot open for writing");
-        f << j.dump(2) << "\n";
-      }
-      std::rename(tmp.c_str(), args->json.c_str());
+      symflow::exp::write_file_atomic(args->json, j.dump(2) + "\n");
     }
   });
 });
