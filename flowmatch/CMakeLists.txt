@@ -12,6 +12,9 @@ if(TARGET autodiff AND TARGET nn AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/trainer.
   list(APPEND _fm_sources velocity.cc sampler.cc trainer.cc policy.cc evaluate.cc
        config.cc)
   list(APPEND _fm_public nn autodiff)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/nn/transformer.h)
+    list(APPEND _fm_sources velocity_transformer.cc)
+  endif()
   if(TARGET equivariance)
     list(APPEND _fm_public equivariance)
     if(EXISTS ${PROJECT_SOURCE_DIR}/equivariance/layers.h)

@@ -87,13 +87,30 @@ void TrainConfig::validate() const {
     bad("action_horizon", "must be in [1, pred_horizon]");
   if (output != "clean" && output != "velocity")
     bad("output", "'" + output + "' is not available (clean, velocity)");
-  if (arch != "mlp") bad("arch", "'" + arch + "' is not available (mlp)");
+  if (arch != "mlp" && arch != "transformer")
+    bad("arch", "'" + arch + "' is not available (mlp, transformer)");
   if (width < 1 || depth < 1) bad("width/depth", "must be >= 1");
   if (time_dim < 4 || time_dim % 2) bad("time_dim", "must be even and >= 4");
   if (symaug_mode != "online" && symaug_mode != "offline")
     bad("symaug_mode", "'" + symaug_mode + "', expected online or offline");
-  if (equivnet_arch != "average" && equivnet_arch != "emlp")
-    bad("equivnet_arch", "'" + equivnet_arch + "', expected emlp or average");
+  if (equivnet_arch != "average" && equivnet_arch != "emlp" && equivnet_arch != "etransformer")
+    bad("equivnet_arch", "'" + equivnet_arch + "', expected emlp, etransformer or average");
+  if (method == Method::kEquivNet && arch == "mlp" && equivnet_arch == "etransformer")
+    bad("equivnet_arch", "'etransformer' needs arch 'transformer' (or use emlp / average)");
+  if (method == Method::kEquivNet && arch == "transformer" && equivnet_arch == "emlp")
+    bad("equivnet_arch", "'emlp' needs arch 'mlp' (or use etransformer / average)");
+  if (arch == "transformer") {
+    if (tf_layers < 1) bad("tf_layers", "must be >= 1");
+    if (heads < 1) bad("heads", "must be >= 1");
+    if (tf_width < 1 || tf_width % heads)
+      bad("tf_width", std::to_string(tf_width) + " must be a positive multiple of heads (" +
+                          std::to_string(heads) + ")");
+    if (method == Method::kEquivNet && equivnet_arch == "etransformer" &&
+        (tf_width % 2 || (tf_width / 2) % heads))
+      bad("tf_width", std::to_string(tf_width) + " must be a multiple of 2 heads (" +
+                          std::to_string(2 * heads) +
+                          ") for etransformer (hidden regular^(tf_width / 2), split over heads)");
+  }
   if (time_sampling != "uniform" && time_sampling != "beta")
     bad("time_sampling", "'" + time_sampling + "', expected uniform or beta");
   if (integration_steps < 1) bad("integration_steps", "must be >= 1");
@@ -118,6 +135,10 @@ void TrainConfig::validate() const {
                   X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every) X(val_every)  \
                       X(checkpoint_every) X(budget)
 
+// The transformer's sizes are written only for arch "transformer", so the config.json of an MLP
+// run stays what it was before they existed (resuming such a run compares every saved field).
+#define SYMFLOW_FM_TRANSFORMER_FIELDS(X) X(tf_width) X(tf_layers) X(heads)
+
 nlohmann::json to_json(const TrainConfig& c) {
   nlohmann::json j;
   j["method"] = method_name(c.method);
@@ -125,6 +146,9 @@ nlohmann::json to_json(const TrainConfig& c) {
   j["norm"] = norm_kind_name(c.norm);
 #define X(f) j[#f] = c.f;
   SYMFLOW_FM_CONFIG_FIELDS(X)
+  if (c.arch == "transformer") {
+    SYMFLOW_FM_TRANSFORMER_FIELDS(X)
+  }
 #undef X
   return j;
 }
@@ -152,6 +176,7 @@ TrainConfig train_config_from_json(const nlohmann::json& j, TrainConfig c) {
     continue;                                  \
   }
       SYMFLOW_FM_CONFIG_FIELDS(X)
+      SYMFLOW_FM_TRANSFORMER_FIELDS(X)
 #undef X
     } catch (const nlohmann::json::exception& e) {
       throw std::invalid_argument("train config: field '" + key + "': " + e.what());

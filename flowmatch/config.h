@@ -37,6 +37,8 @@ struct TrainConfig {
   // equivnet: "emlp" = an equivariant MLP (equivariance/layers.h) on [obs, a, emb(k)] with the
   // task's representations in and out; "average" = the MLP symmetrised over C2,
   //   v(a, x, k) = 1/2 (f(a, x, k) + g f(g a, g x, k)), exactly equivariant for any f.
+  // With arch "transformer": "average" symmetrises the plain transformer, "etransformer" is the
+  // equivariant transformer (emlp needs arch "mlp", etransformer needs arch "transformer").
   std::string equivnet_arch = "average";
 
   // ---- windows ------------------------------------------------------------------------------
@@ -63,6 +65,14 @@ struct TrainConfig {
   bool film = false;          // FiLM: the time embedding and observations scale and shift the
                               // hidden layers instead of being concatenated to the input
   std::string act = "silu";   // activation of the hidden layers
+  // arch "transformer" (flowmatch/velocity_transformer.cc): H observation tokens, T_p action
+  // tokens and one time token through a pre-norm encoder (width, depth, time_dim, act above are
+  // the MLP's; the transformer has its own sizes). equivnet uses the C2 average of it
+  // (equivnet_arch "average") or the equivariant encoder (equivnet_arch "etransformer", hidden
+  // regular^(tf_width / 2)). The defaults keep a paper-budget run on 2 cores at minutes.
+  int tf_width = 64;   // token width d_model (a multiple of heads; for etransformer of 2 heads)
+  int tf_layers = 2;   // encoder blocks
+  int heads = 4;       // attention heads
 
   // ---- flow matching ------------------------------------------------------------------------
   // Time distribution of training: "uniform" k ~ U[0, 1], or "beta" as in pi0:

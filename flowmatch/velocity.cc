@@ -119,7 +119,26 @@ ad::Var<float> SymmetrizedVelocity::forward(ad::Var<float> obs, ad::Var<float> a
 std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs_size,
                                                    int chunk_size, const eq::SignedPerm& obs_rep,
                                                    const eq::SignedPerm& chunk_rep, nn::Rng& rng) {
+  if (c.arch == "transformer") {
+    if (c.method == Method::kEquivNet && c.equivnet_arch == "etransformer") {
+#ifdef SYMFLOW_FM_HAVE_EMLP
+      return make_etransformer_velocity(c, obs_size, chunk_size, obs_rep, chunk_rep, rng);
+#else
+      throw std::invalid_argument(
+          "velocity field: equivnet_arch 'etransformer' needs equivariance/layers");
+#endif
+    }
+    if (c.method == Method::kEquivNet && c.equivnet_arch != "average")
+      throw std::invalid_argument("velocity field: arch 'transformer' with equivnet_arch '" +
+                                  c.equivnet_arch + "' (expected etransformer or average)");
+    auto tf = make_transformer_velocity(c, obs_size, chunk_size, rng);
+    if (c.method != Method::kEquivNet) return tf;
+    return std::make_unique<SymmetrizedVelocity>(std::move(tf), obs_rep, chunk_rep);
+  }
   if (c.arch != "mlp") throw std::invalid_argument("velocity field: unknown arch '" + c.arch + "'");
+  if (c.method == Method::kEquivNet && c.equivnet_arch == "etransformer")
+    throw std::invalid_argument("velocity field: equivnet_arch 'etransformer' needs arch "
+                                "'transformer'");
   if (c.method == Method::kEquivNet && c.equivnet_arch == "emlp") {
 #ifdef SYMFLOW_FM_HAVE_EMLP
     return make_emlp_velocity(c, chunk_size, obs_rep, chunk_rep, rng);

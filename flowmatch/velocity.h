@@ -65,8 +65,9 @@ class SymmetrizedVelocity : public VelocityField {
   std::vector<int8_t> obs_sign_, chunk_sign_;
 };
 
-// The network a config asks for: MLP for baseline/symaug/equivreg, the equivariant field for
-// equivnet. obs_rep / chunk_rep are the stacked representations (H and T_p copies).
+// The network a config asks for: MLP (or transformer, by arch) for baseline/symaug/equivreg, the
+// equivariant field for equivnet (equivnet_arch: average of the MLP / transformer, emlp,
+// etransformer). obs_rep / chunk_rep are the stacked representations (H and T_p copies).
 std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs_size,
                                                    int chunk_size, const eq::SignedPerm& obs_rep,
                                                    const eq::SignedPerm& chunk_rep, nn::Rng& rng);
@@ -77,6 +78,26 @@ std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs
 std::unique_ptr<VelocityField> make_emlp_velocity(const TrainConfig& c, int chunk_size,
                                                   const eq::SignedPerm& obs_rep,
                                                   const eq::SignedPerm& chunk_rep, nn::Rng& rng);
+#endif
+
+// arch "transformer" (flowmatch/velocity_transformer.cc, token layout in docs/flowmatch.md):
+// H observation tokens, T_p action tokens and one time token, every token the vector
+// [obs slot (d_obs), action slot (d_act), type one-hot (3), time embedding (time_dim)].
+// TransformerVelocity: nn::TransformerEncoder (tf_width, tf_layers, heads) over the tokens, the
+// action tokens' outputs projected to d_act each. Used for baseline/symaug/equivreg and, inside
+// SymmetrizedVelocity, for equivnet with equivnet_arch "average".
+std::unique_ptr<VelocityField> make_transformer_velocity(const TrainConfig& c, int obs_size,
+                                                         int chunk_size, nn::Rng& rng);
+#ifdef SYMFLOW_FM_HAVE_EMLP
+// ETransformerVelocity (equivnet with equivnet_arch "etransformer"): the same tokens through
+// eq::ETransformerEncoder, every token transforming by obs_rep(1 step) + act_rep(1 step) +
+// trivial, output act_rep(1 step) per action token. obs_rep / chunk_rep are the stacked
+// representations (H and T_p tiles of one step's, as tile_signed_perm makes them).
+std::unique_ptr<VelocityField> make_etransformer_velocity(const TrainConfig& c, int obs_size,
+                                                          int chunk_size,
+                                                          const eq::SignedPerm& obs_rep,
+                                                          const eq::SignedPerm& chunk_rep,
+                                                          nn::Rng& rng);
 #endif
 
 // Applies a signed permutation to every row of x (..., D) on the tape.
