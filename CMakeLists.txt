@@ -36,7 +36,7 @@ include(SymflowHelpers)
 include(SymflowDeps)   # oneDNN, SuiteSparse/SPQR, MuJoCo, Box2D, cairo, giflib: imported targets
 
 # ---- Libraries, one per folder ----------------------------------------------
-foreach(dir autodiff nn equivariance flowmatch sims experiments)
+foreach(dir common autodiff nn equivariance flowmatch sims experiments)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()
@@ -64,7 +64,7 @@ if(SYMFLOW_EXPORTED_TARGETS)
   install(EXPORT symflowTargets NAMESPACE symflow::
           DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/symflow)
 endif()
-foreach(dir autodiff nn equivariance flowmatch sims)
+foreach(dir common autodiff nn equivariance flowmatch sims)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
     install(DIRECTORY ${dir}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/symflow/${dir}
             FILES_MATCHING PATTERN "*.h")

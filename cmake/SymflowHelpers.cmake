@@ -2,7 +2,8 @@
 
 # symflow_library(<name> SOURCES ... [PUBLIC deps...] [PRIVATE deps...])
 # A library target symflow::<name>, headers included as "<folder>/<file>.h" from the project root,
-# registered for installation and the exported CMake package.
+# registered for installation and the exported CMake package. Every library but `common` itself
+# links symflow::common (common/: atomic file writing and other small utilities).
 function(symflow_library name)
   cmake_parse_arguments(A "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
   add_library(${name} ${A_SOURCES})
@@ -11,6 +12,9 @@ function(symflow_library name)
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/symflow>)
   target_link_libraries(${name} PUBLIC ${A_PUBLIC} PRIVATE ${A_PRIVATE})
+  if(NOT name STREQUAL "common")
+    target_link_libraries(${name} PUBLIC common)
+  endif()
   set_property(GLOBAL APPEND PROPERTY SYMFLOW_EXPORTED_TARGETS ${name})
 endfunction()
 

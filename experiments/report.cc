@@ -8,23 +8,11 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "common/atomic_file.h"
+
 namespace symflow::exp {
 
 namespace fs = std::filesystem;
-
-void write_file_atomic(const fs::path& path, const std::string& text) {
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  fs::path tmp = path;
-  tmp += ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error("cannot open '" + tmp.string() + "' for writing");
-    out << text;
-    out.flush();
-    if (!out) throw std::runtime_error("failed writing '" + tmp.string() + "'");
-  }
-  fs::rename(tmp, path);
-}
 
 void append_jsonl(const fs::path& path, const nlohmann::json& record) {
   if (path.has_parent_path()) fs::create_directories(path.parent_path());
@@ -157,8 +145,10 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
       cmd << (k ? ", \\\n     " : "") << gp_quote(dat_name) << " index " << k
           << " using 1:2:3 with yerrorlines lw 2 title " << gp_quote(series[k].name);
   }
-  const std::string png = fs::path(base + ".png").filename().string();
-  const std::string svg = fs::path(base + ".svg").filename().string();
+  // gnuplot writes the figures under temporary names, renamed into place once it succeeded.
+  AtomicFile png_out(base + ".png"), svg_out(base + ".svg");
+  const std::string png = png_out.tmp().filename().string();
+  const std::string svg = svg_out.tmp().filename().string();
   gp << "set terminal pngcairo noenhanced size 900,540 font 'sans,11'\nset output " << gp_quote(png) << "\n"
      << cmd.str() << "\n"
      << "set terminal svg noenhanced size 900,540 dynamic\nset output " << gp_quote(svg) << "\n"
@@ -176,10 +166,12 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
   char buf[256];
   while (std::fgets(buf, sizeof buf, p)) out += buf;
   const int rc = ::pclose(p);
-  if (rc != 0 || !fs::exists(base + ".png")) {
+  if (rc != 0 || !fs::exists(png_out.tmp()) || !fs::exists(svg_out.tmp())) {
     std::fprintf(stderr, "symflow: gnuplot failed for %s: %s\n", base.c_str(), out.c_str());
     return false;
   }
+  png_out.commit();
+  svg_out.commit();
   return true;
 }
 

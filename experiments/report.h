@@ -8,11 +8,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/atomic_file.h"
+
 namespace symflow::exp {
 
-// Writes `text` to `path` through a temporary file in the same folder and a rename, so a reader
-// never sees a half-written file. Creates parent folders.
-void write_file_atomic(const std::filesystem::path& path, const std::string& text);
+// Files are written with symflow::write_file_atomic / symflow::AtomicFile (common/atomic_file.h).
+using symflow::write_file_atomic;
 
 // Appends one JSON object as a line to a JSON-lines file (creates it if needed).
 void append_jsonl(const std::filesystem::path& path, const nlohmann::json& record);

@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "common/atomic_file.h"
+
 namespace symflow::fm {
 namespace {
 
@@ -302,10 +304,10 @@ void DemoDataset::validate(const std::string& what) const {
 void write_dataset(const DemoDataset& ds, const std::string& path) {
   ds.validate(path);
   QuietH5Errors quiet;
-  const std::string tmp = path + ".tmp";
+  AtomicFile out(path);  // a failed write leaves no half-written file behind
   Writer w{path};
   {
-    H5Handle f = check(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+    H5Handle f = check(H5Fcreate(out.tmp().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
                        path, "/", "cannot create the file (is the folder writable?)");
     hid_t root = f.get();
     w.attr_string(root, "format", kFormatName);
@@ -341,9 +343,7 @@ void write_dataset(const DemoDataset& ds, const std::string& path) {
     }
     if (H5Fflush(root, H5F_SCOPE_GLOBAL) < 0) fail(path, "/", "cannot flush the file");
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) fail(path, "/", "cannot rename " + tmp + ": " + ec.message());
+  out.commit();
 }
 
 DemoDataset load_dataset(const std::string& path) {

@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "autodiff/ops.h"
+#include "common/atomic_file.h"
 #include "nn/checkpoint.h"
 #include "nn/init.h"
 
@@ -32,19 +33,6 @@ uint64_t mix_seed(uint64_t seed, uint64_t stream, uint64_t index) {
 }
 
 constexpr uint64_t kTrainStream = 1, kValStream = 2;
-
-void write_text_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::trunc);
-    if (!f) throw std::runtime_error(tmp + ": cannot open for writing");
-    f << text;
-    if (!f) throw std::runtime_error(tmp + ": write failed");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) throw std::runtime_error(path + ": cannot rename the temporary file: " + ec.message());
-}
 
 std::string format_duration(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
@@ -284,7 +272,7 @@ double Trainer::validation_loss() {
 void Trainer::save(const std::string& run_dir) {
   fs::create_directories(run_dir);
   nlohmann::json j = model_->to_json();
-  write_text_atomic((fs::path(run_dir) / "config.json").string(), j.dump(2) + "\n");
+  write_file_atomic((fs::path(run_dir) / "config.json").string(), j.dump(2) + "\n");
   nn::save_checkpoint<float>((fs::path(run_dir) / "checkpoint.safetensors").string(), params_,
                              opt_.get(), ema_.get(),
                              {{"step", std::to_string(step_)}, {"config", j.dump()}});
@@ -357,9 +345,9 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
         kept += line + "\n";
     }
     in.close();
-    write_text_atomic(metrics_path, kept);
+    write_file_atomic(metrics_path, kept);
   } else {
-    write_text_atomic(metrics_path, "");
+    write_file_atomic(metrics_path, "");
   }
   std::ofstream metrics(metrics_path, std::ios::app);
 

@@ -10,6 +10,8 @@
 #include <tuple>
 #include <utility>
 
+#include "common/atomic_file.h"
+
 namespace symflow::nn {
 
 // The data are written as the machine holds them; safetensors is little-endian.
@@ -111,10 +113,10 @@ void SafeTensors::save(const std::string& path) const {
   text.append((8 - text.size() % 8) % 8, ' ');
   const uint64_t n = text.size();
 
-  const std::string tmp = path + ".tmp";
+  AtomicFile out(path);  // a failed write leaves no half-written file behind
   {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw file_error(tmp, "cannot open for writing");
+    std::ofstream f(out.tmp(), std::ios::binary | std::ios::trunc);
+    if (!f) throw file_error(out.tmp().string(), "cannot open for writing");
     unsigned char len[8];
     for (int i = 0; i < 8; ++i) len[i] = static_cast<unsigned char>((n >> (8 * i)) & 0xff);
     f.write(reinterpret_cast<const char*>(len), 8);
@@ -123,14 +125,9 @@ void SafeTensors::save(const std::string& path) const {
       f.write(reinterpret_cast<const char*>(e.bytes.data()),
               static_cast<std::streamsize>(e.bytes.size()));
     f.flush();
-    if (!f) throw file_error(tmp, "write failed (disk full?)");
+    if (!f) throw file_error(path, "write failed (disk full?)");
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp);
-    throw file_error(path, "cannot rename the temporary file into place: " + ec.message());
-  }
+  out.commit();
 }
 
 SafeTensors SafeTensors::load(const std::string& path) {

@@ -12,6 +12,8 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "common/atomic_file.h"
+
 namespace symflow::sims {
 
 namespace {
@@ -67,13 +69,6 @@ void check_image(const Image& im, const std::string& what) {
                                 std::to_string(im.rgb.size()) + " bytes (expected w * h * 3 > 0)");
 }
 
-void rename_into_place(const std::string& tmp, const std::string& path) {
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "'");
-  }
-}
-
 }  // namespace
 
 int gif_palette_index(uint8_t r, uint8_t g, uint8_t b) {
@@ -98,7 +93,8 @@ void write_gif(const std::string& path, const std::vector<Image>& frames, double
                                   std::to_string(frames[i].height) + ", frame 0 is " +
                                   std::to_string(w) + " x " + std::to_string(h));
   }
-  const std::string tmp = path + ".tmp";
+  AtomicFile out(path);  // removes the temporary file on every failure below
+  const std::string tmp = out.tmp().string();
   int err = 0;
   // Our own open() so the file gets the usual 0666 & ~umask (giflib's own open makes it 0600).
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0666);
@@ -106,14 +102,12 @@ void write_gif(const std::string& path, const std::vector<Image>& frames, double
   GifFileType* gif = EGifOpenFileHandle(fd, &err);  // owns fd from here on
   if (!gif) {
     ::close(fd);
-    std::remove(tmp.c_str());
     throw std::runtime_error("write_gif: cannot open '" + tmp + "': " + GifErrorString(err));
   }
   auto fail = [&](const char* step) {
     const int code = gif->Error;  // read before EGifCloseFile frees gif
     int e2 = 0;
     EGifCloseFile(gif, &e2);
-    std::remove(tmp.c_str());
     throw std::runtime_error("write_gif '" + path + "': " + step +
                              " failed: " + GifErrorString(code));
   };
@@ -155,11 +149,9 @@ void write_gif(const std::string& path, const std::vector<Image>& frames, double
       if (EGifPutLine(gif, line.data(), w) == GIF_ERROR) fail("EGifPutLine");
     }
   }
-  if (EGifCloseFile(gif, &err) == GIF_ERROR) {
-    std::remove(tmp.c_str());
+  if (EGifCloseFile(gif, &err) == GIF_ERROR)
     throw std::runtime_error("write_gif '" + path + "': closing failed: " + GifErrorString(err));
-  }
-  rename_into_place(tmp, path);
+  out.commit();
 }
 
 void write_png(const std::string& path, const Image& image) {
@@ -181,15 +173,13 @@ void write_png(const std::string& path, const Image& image) {
       row[x] = (uint32_t{px[3 * x]} << 16) | (uint32_t{px[3 * x + 1]} << 8) | px[3 * x + 2];
   }
   cairo_surface_mark_dirty(surf);
-  const std::string tmp = path + ".tmp";
-  const cairo_status_t st = cairo_surface_write_to_png(surf, tmp.c_str());
+  AtomicFile out(path);
+  const cairo_status_t st = cairo_surface_write_to_png(surf, out.tmp().c_str());
   cairo_surface_destroy(surf);
-  if (st != CAIRO_STATUS_SUCCESS) {
-    std::remove(tmp.c_str());
-    throw std::runtime_error("write_png: cannot write '" + tmp +
+  if (st != CAIRO_STATUS_SUCCESS)
+    throw std::runtime_error("write_png: cannot write '" + out.tmp().string() +
                              "': " + cairo_status_to_string(st));
-  }
-  rename_into_place(tmp, path);
+  out.commit();
 }
 
 Image make_strip(const std::vector<Image>& frames, int count, int columns, int gap) {

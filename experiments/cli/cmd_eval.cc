@@ -45,7 +45,7 @@ symflow::cli::Register reg("eval", [](CLI::App& app) {
       j["run"] = args->run;
       j["config"] = args->config;
       j["seed"] = args->seed;
-      symflow::exp::write_file_atomic(args->json, j.dump(2) + "\n");
+      symflow::write_file_atomic(args->json, j.dump(2) + "\n");
     }
   });
 });

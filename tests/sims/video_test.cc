@@ -122,8 +122,11 @@ TEST(Video, PngStripDecodesBack) {
   EXPECT_EQ(red(12, 8), 225u);  // frame 9
   EXPECT_EQ(red(6, 0), 255u);   // the white gap
   cairo_surface_destroy(s);
+  // A folder that cannot exist (its parent is a regular file): a clear error, nothing written.
+  const std::string below_a_file = (path / "x.png").string();
+  EXPECT_THROW(write_png(below_a_file, strip), std::runtime_error);
+  EXPECT_TRUE(fs::is_regular_file(path));
   fs::remove(path);
-  EXPECT_THROW(write_png("/nonexistent-dir/x.png", strip), std::runtime_error);
 }
 
 TEST(Video, PushTRenderDrawsTheState) {
