@@ -3,6 +3,7 @@
 // of the C2 average) against a plain one that is not, learning the toy reaching task, the
 // mirrored-noise property of the equivnet sampler, and the checkpoint round trip.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <chrono>
@@ -27,6 +28,14 @@ namespace eq = symflow::eq;
 namespace nn = symflow::nn;
 
 namespace {
+
+// The tests run on one thread: their networks are too small for a second one to pay,
+// and OpenMP barriers on a machine loaded by other jobs can cost more than the work.
+struct OneThread {
+  int saved = omp_get_max_threads();
+  OneThread() { omp_set_num_threads(1); }
+  ~OneThread() { omp_set_num_threads(saved); }
+};
 
 std::string temp_dir(const std::string& name) {
   auto p = std::filesystem::temp_directory_path() /
@@ -180,12 +189,14 @@ int float_gradcheck(fm::VelocityField& f, const std::string& what) {
 }  // namespace
 
 TEST(TransformerVelocity, FloatGradcheckPlain) {
+  OneThread one;
   auto f = build(small_config(fm::Method::kBaseline), 1);
   EXPECT_GT(float_gradcheck(*f, "transformer"), 40);
 }
 
 #ifdef SYMFLOW_FM_HAVE_EMLP
 TEST(TransformerVelocity, FloatGradcheckEquivariant) {
+  OneThread one;
   auto f = build(small_config(fm::Method::kEquivNet, "etransformer"), 2);
   EXPECT_GT(float_gradcheck(*f, "etransformer"), 40);
 }
@@ -193,6 +204,7 @@ TEST(TransformerVelocity, FloatGradcheckEquivariant) {
 // v(g a, g x, k) == g v(a, x, k) for the equivariant transformer and the C2 average of the plain
 // one, with either output parametrisation; the plain one is not equivariant.
 TEST(TransformerVelocity, EquivariantFieldsAreEquivariantPlainIsNot) {
+  OneThread one;
   for (const char* output : {"velocity", "clean"}) {
     fm::TrainConfig ce = small_config(fm::Method::kEquivNet, "etransformer");
     fm::TrainConfig ca = small_config(fm::Method::kEquivNet, "average");
@@ -245,11 +257,11 @@ TEST(TransformerVelocity, ConfigChecksNameTheField) {
 
 namespace {
 
-fm::DemoDataset reach_demos() {
+fm::DemoDataset reach_demos(fm::ConfigSet configs) {
   fm::ToyReachEnv env;
   fm::CollectOptions co;
   co.episodes = 40;
-  co.configs = fm::ConfigSet::kBoth;
+  co.configs = configs;
   return fm::collect(env, fm::make_toy_expert, co);
 }
 
@@ -274,9 +286,9 @@ fm::TrainConfig reach_config(fm::Method m, const std::string& equivnet_arch) {
   return c;
 }
 
-// Mean |first sampled action - expert action| from the start states of unseen episodes (both
-// configurations), in raw action units (the expert's own noise is 0.05 per component).
-double first_action_error(fm::Policy& p, int episodes) {
+// Mean |first sampled action - expert action| from the start states of unseen episodes in
+// configuration `cfg`, in raw action units (the expert's own noise is 0.05 per component).
+double first_action_error(fm::Policy& p, symflow::sims::Config cfg, int episodes) {
   fm::ToyReachEnv env;
   fm::ToyReachExpert expert;
   const int H = p.model().config.obs_horizon, Tp = p.model().config.pred_horizon;
@@ -286,7 +298,7 @@ double first_action_error(fm::Policy& p, int episodes) {
   std::mt19937_64 rng(77);
   std::normal_distribution<float> g(0, 1);
   for (int e = 0; e < episodes; ++e) {
-    env.reset(uint64_t(1000 + e), e % 2 ? symflow::sims::Config::kGr : symflow::sims::Config::kE);
+    env.reset(uint64_t(1000 + e), cfg);
     double o[4];
     env.observe(o);
     for (int t = 0; t < H; ++t)
@@ -305,31 +317,52 @@ double first_action_error(fm::Policy& p, int episodes) {
 
 }  // namespace
 
-// A short run of the plain transformer on toy_reach: the loss falls well below its start and the
-// sampled first action points where the expert's does.
-TEST(TransformerVelocity, LearnsToyReach) {
-  const fm::DemoDataset demos = reach_demos();
-  fm::Trainer t(reach_config(fm::Method::kBaseline, "average"), demos);
-  fm::Policy untrained(t.ema_model());
-  const double err0 = first_action_error(untrained, 40);
-  auto t0 = std::chrono::steady_clock::now();
-  double first = 0, last = 0;
-  const int64_t steps = t.model().config.steps;
-  for (int64_t s = 0; s < steps; ++s) {
-    const double l = t.step();
-    if (s < 10) first += l / 10;
-    if (s >= steps - 50) last += l / 50;
+// Short runs on toy_reach with demonstrations from `e` only: the loss of both transformer fields
+// falls well below its start and the sampled first action points where the expert's does in
+// `e`; in the mirrored configuration g_r only the equivariant one does (the paper's zero-shot
+// transfer), the plain one heads the wrong way.
+TEST(TransformerVelocity, LearnsToyReachAndEtransformerTransfers) {
+  OneThread one;
+  const fm::DemoDataset demos = reach_demos(fm::ConfigSet::kE);
+  struct Case {
+    fm::Method method;
+    const char* arch;
+  };
+  std::vector<Case> cases = {{fm::Method::kBaseline, "average"}};
+#ifdef SYMFLOW_FM_HAVE_EMLP
+  cases.push_back({fm::Method::kEquivNet, "etransformer"});
+#endif
+  for (const Case& k : cases) {
+    fm::Trainer t(reach_config(k.method, k.arch), demos);
+    fm::Policy untrained(t.ema_model());
+    const double err0 = first_action_error(untrained, symflow::sims::Config::kE, 40);
+    auto t0 = std::chrono::steady_clock::now();
+    double first = 0, last = 0;
+    const int64_t steps = t.model().config.steps;
+    for (int64_t s = 0; s < steps; ++s) {
+      const double l = t.step();
+      if (s < 10) first += l / 10;
+      if (s >= steps - 50) last += l / 50;
+    }
+    const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    fm::Policy p(t.ema_model());
+    const double err_e = first_action_error(p, symflow::sims::Config::kE, 40);
+    const double err_g = first_action_error(p, symflow::sims::Config::kGr, 40);
+    const bool eqv = k.method == fm::Method::kEquivNet;
+    const char* name = eqv ? "etransformer equivnet" : "transformer baseline";
+    std::printf(
+        "[toy_reach, e demos, %s] %lld steps, %.2f ms/step, loss %.4f -> %.4f, first-action "
+        "error e %.3f g_r %.3f (untrained e %.3f)\n",
+        name, static_cast<long long>(steps), 1e3 * sec / double(steps), first, last, err_e, err_g,
+        err0);
+    EXPECT_LT(last, 0.3 * first) << name;
+    EXPECT_LT(err_e, 0.25) << name;
+    EXPECT_GT(err0, 0.4) << name;  // the bound can fail: an untrained field is far off
+    if (eqv)
+      EXPECT_LT(err_g, 0.25) << name;
+    else
+      EXPECT_GT(err_g, 0.4) << name << " transferred to g_r without the symmetry";
   }
-  const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  fm::Policy p(t.ema_model());
-  const double err = first_action_error(p, 40);
-  std::printf(
-      "[toy_reach transformer] %lld steps, %.2f ms/step, loss %.4f -> %.4f, first-action error "
-      "%.3f (untrained %.3f)\n",
-      static_cast<long long>(steps), 1e3 * sec / double(steps), first, last, err, err0);
-  EXPECT_LT(last, 0.3 * first);
-  EXPECT_LT(err, 0.25);
-  EXPECT_GT(err0, 0.5);  // the bound can fail: an untrained field is far off
 }
 
 #ifdef SYMFLOW_FM_HAVE_EMLP
@@ -337,6 +370,7 @@ TEST(TransformerVelocity, LearnsToyReach) {
 // gives g times the chunk (untrained random weights, identity normalisers so that raw and
 // normalised units agree); the plain transformer does not.
 TEST(TransformerVelocity, EtransformerEquivnetSamplesMirroredNoise) {
+  OneThread one;
   for (bool equivariant : {true, false}) {
     auto m = std::make_shared<fm::PolicyModel>();
     m->config = equivariant ? small_config(fm::Method::kEquivNet, "etransformer")
@@ -375,7 +409,8 @@ TEST(TransformerVelocity, EtransformerEquivnetSamplesMirroredNoise) {
 // Train briefly, save, Policy::load: the loaded network is the trained one (bit-identical
 // samples), and not a freshly initialised one.
 TEST(TransformerVelocity, CheckpointRoundTrip) {
-  const fm::DemoDataset demos = reach_demos();
+  OneThread one;
+  const fm::DemoDataset demos = reach_demos(fm::ConfigSet::kBoth);
   for (const char* arch : {"average", "etransformer"}) {
     fm::TrainConfig c = reach_config(fm::Method::kEquivNet, arch);
     c.steps = 30;

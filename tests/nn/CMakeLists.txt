@@ -9,6 +9,9 @@ if(TARGET autodiff)
       symflow_test(nn_${t}_test SOURCES ${t}_test.cc LIBS nn Ceres::ceres TIMEOUT 120)
     endif()
   endforeach()
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/transformer_test.cc)
+    symflow_test(nn_transformer_test SOURCES transformer_test.cc LIBS nn TIMEOUT 60)
+  endif()
   if(TARGET nn_ceres_test)
     # Debian's Ceres (a static library) is built for plain x86-64; Eigen code inlined here with
     # -march=native (AVX-512, 64-byte alignment) would disagree with it on the Eigen objects that
