@@ -61,14 +61,17 @@ TrainConfig TrainConfig::preset(const std::string& budget) {
     c.val_every = 0;
     c.checkpoint_every = 200;
   } else if (budget == "quick") {
-    c.steps = 2000;
+    // 6000 steps: at 2000 the methods that see both mirror halves (symaug, equivreg) were still
+    // underfit on the robot tasks (cabinet_open symaug 0.15 / 0.60 in e / g_r at 2000 steps,
+    // 1.00 / 0.95 at 6000; the baseline and equivnet fit one half and were done by 2000).
+    c.steps = 6000;
     c.batch_size = 128;
     c.width = 128;
     c.depth = 3;
     c.time_dim = 32;
-    c.warmup_steps = 100;
-    c.val_every = 500;
-    c.checkpoint_every = 1000;
+    c.warmup_steps = 200;
+    c.val_every = 1000;
+    c.checkpoint_every = 2000;
   } else if (budget == "paper") {
     // The defaults of the struct.
   } else {
