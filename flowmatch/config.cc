@@ -61,10 +61,11 @@ TrainConfig TrainConfig::preset(const std::string& budget) {
     c.val_every = 0;
     c.checkpoint_every = 200;
   } else if (budget == "quick") {
-    // 6000 steps: at 2000 the methods that see both mirror halves (symaug, equivreg) were still
-    // underfit on the robot tasks (cabinet_open symaug 0.15 / 0.60 in e / g_r at 2000 steps,
-    // 1.00 / 0.95 at 6000; the baseline and equivnet fit one half and were done by 2000).
-    c.steps = 6000;
+    // 10000 steps: the methods that must learn the mirror half from data (symaug, equivreg) were
+    // underfit with fewer (cabinet_open, seed 0, success in e / g_r: symaug 0.15 / 0.60 at 2000
+    // steps, 1.00 / 0.95 at 6000; equivreg 0.95 / 0.70 at 6000, 1.00 / 1.00 at 10000). The
+    // baseline and equivnet fit by 2000. Table I at this budget takes about 20 min on 2 cores.
+    c.steps = 10000;
     c.batch_size = 128;
     c.width = 128;
     c.depth = 3;

@@ -3,7 +3,7 @@
 //
 // Budgets (numbers measured on 2 cores are in docs/flowmatch.md):
 //   smoke  - proves the pipeline: a tiny MLP, 200 steps (seconds)
-//   quick  - the qualitative picture: 6000 steps of batch 128, MLP 3 x 128 (under a minute)
+//   quick  - the qualitative picture: 10000 steps of batch 128, MLP 3 x 128 (under a minute)
 //   paper  - the protocol: 6000 steps of batch 256, MLP 3 x 256 (a few minutes on 2 cores)
 #pragma once
 
