@@ -89,13 +89,13 @@ fm::TrainConfig toy_config(fm::Method m) {
   c.obs_horizon = 1;
   c.pred_horizon = 1;
   c.action_horizon = 1;
-  c.width = int(knob("SYMFLOW_TOY_WIDTH", 64));
+  c.width = int(knob("SYMFLOW_TOY_WIDTH", 128));
   c.depth = 3;
   c.time_dim = 32;
   c.time_scale = knob("SYMFLOW_TOY_TSCALE", 100);
-  c.steps = int64_t(knob("SYMFLOW_TOY_STEPS", 600));
+  c.steps = int64_t(knob("SYMFLOW_TOY_STEPS", 2500));
   c.batch_size = int(knob("SYMFLOW_TOY_BATCH", 128));
-  c.lr = knob("SYMFLOW_TOY_LR", 2e-3);
+  c.lr = knob("SYMFLOW_TOY_LR", 4e-3);
   c.integration_steps = int(knob("SYMFLOW_TOY_ODE", 10));
   c.warmup_steps = 50;
   c.val_fraction = 0.0;
@@ -322,16 +322,19 @@ TEST(Trainer, NonFiniteLossStopsNamingTheStep) {
   }
 }
 
-// The paper's claims in miniature, part 1: baseline, symaug and equivnet trained on both halves
-// cover both modes in equal proportion and match the target; equivnet samples equivariantly.
+// The paper's claims in miniature, part 1: all four methods trained on both halves cover both
+// modes in equal proportion and match the target; equivnet samples equivariantly.
 // Bounds: two independent target samples of 400 points have sliced W1 of about 0.03; the trained
-// policies reach about 0.14-0.22 (their modes are wider than the data's, see docs/flowmatch.md),
-// a policy that puts its samples on the wrong side reaches about 1.3.
-constexpr double kSwBound = 0.3, kFracTol = 0.10;
+// policies (2500 steps) reach 0.135-0.145 (their modes are wider than the data's; 10000 steps
+// bring symaug and equivnet to 0.06, see docs/flowmatch.md). A policy that merges the two modes
+// into their mean is at about 0.32 (the modes are 0.5 away, times the mean |cos| = 2/pi over the
+// 16 directions), one that puts its samples on the wrong side at about 1.3: 0.2 rejects both.
+constexpr double kSwBound = 0.2, kFracTol = 0.10;
 
 TEST(Toy, MethodsCoverBothModes) {
   const fm::DemoDataset full = bimodal_dataset(4000, 0.2, 1, 10, true);
-  for (fm::Method m : {fm::Method::kBaseline, fm::Method::kSymAug, fm::Method::kEquivNet}) {
+  for (fm::Method m :
+       {fm::Method::kBaseline, fm::Method::kSymAug, fm::Method::kEquivReg, fm::Method::kEquivNet}) {
     auto model = train_toy(m, full);
     fm::Policy p(model);
     ToyScore a = score(p, 0.2, 1), b = score(p, -1, -0.2);
@@ -349,9 +352,9 @@ TEST(Toy, MethodsCoverBothModes) {
   }
 }
 
-// Part 2: trained on x1 > 0 only, symaug and equivnet transfer to x1 < 0, the baseline does not
-// (equivreg is reported: its consistency term reaches the mirrored half only through the
-// mirrored training points).
+// Part 2: trained on x1 > 0 only, symaug, equivreg and equivnet transfer to x1 < 0, the baseline
+// does not (equivreg reaches the mirrored half through its consistency term, evaluated at the
+// mirrored training points; at 600 steps it was still at 0.24 there, at 2500 at 0.14).
 TEST(Toy, SymmetricMethodsTransferToTheMirroredHalf) {
   const fm::DemoDataset half = bimodal_dataset(4000, 0.2, 1, 11);
   for (fm::Method m :
@@ -368,7 +371,7 @@ TEST(Toy, SymmetricMethodsTransferToTheMirroredHalf) {
     if (m == fm::Method::kBaseline) {
       EXPECT_GT(mirrored.sw, 0.8) << "baseline transferred to the unseen half";
       EXPECT_GT(mirrored.off_mode, 0.5) << "baseline transferred to the unseen half";
-    } else if (m != fm::Method::kEquivReg) {
+    } else {
       EXPECT_LT(mirrored.sw, kSwBound) << fm::method_name(m);
       EXPECT_LT(std::abs(mirrored.upper_frac - 0.5), kFracTol) << fm::method_name(m);
     }
