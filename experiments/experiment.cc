@@ -70,13 +70,22 @@ Experiment::Experiment(fs::path out_dir, Budget budget, std::string name)
     : out_(std::move(out_dir)), budget_(std::move(budget)), name_(std::move(name)),
       t0_(now_seconds()) {
   fs::create_directories(out_);
-  nlohmann::json cfg = {{"experiment", name_},
-                        {"budget", budget_.to_json()},
-                        {"train_preset", fm::to_json(fm::TrainConfig::preset(budget_.name))}};
+  // "train" is the configuration every cell trains with, up to the cell's method and seed.
+  nlohmann::json cfg = {
+      {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train_config())}};
   write_file_atomic(out_ / "config.json", cfg.dump(2) + "\n");
 }
 
 double Experiment::seconds() const { return now_seconds() - t0_; }
+
+fm::TrainConfig Experiment::train_config() const {
+  fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name);
+  // The network predicts the clean chunk (TrainConfig::output): with the velocity output the
+  // noise survived into the sampled chunks and no policy succeeded on box_lift or cabinet_open
+  // (0/20 in e, even after 20000 steps); with "clean" a quick baseline opens the cabinet 11/20.
+  cfg.output = "clean";
+  return cfg;
+}
 
 std::string Experiment::dataset(const std::string& task, const std::string& variant,
                                 fm::ConfigSet configs, int demos) {
@@ -111,13 +120,9 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
   const std::string data = dataset(spec.task, spec.variant, spec.demo_configs, spec.demos);
   const fs::path run_dir = out_ / "runs" / spec.run_name();
 
-  fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name);
+  fm::TrainConfig cfg = train_config();
   cfg.method = spec.method;
   cfg.seed = spec.seed;
-  // The network predicts the clean chunk (TrainConfig::output): with the velocity output the
-  // noise survived into the sampled chunks and no policy succeeded on box_lift or cabinet_open
-  // (0/20 in e, even after 20000 steps); with "clean" a quick baseline opens the cabinet 11/20.
-  cfg.output = "clean";
   fm::TrainOptions topt;
   topt.progress = ::isatty(2);
   double t = now_seconds();

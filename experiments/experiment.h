@@ -76,6 +76,10 @@ class Experiment {
   // one record to <out_dir>/metrics.jsonl and, for seed 0, renders rollouts of the policy.
   CellResult run_cell(const CellSpec& spec);
 
+  // The TrainConfig every cell starts from: the budget's preset with the experiments' choices
+  // applied (the clean-chunk output, see run_cell); written to config.json as "train".
+  fm::TrainConfig train_config() const;
+
   // Elapsed wall time since construction.
   double seconds() const;
 
