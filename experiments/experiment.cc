@@ -177,13 +177,15 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
 }
 
 Aggregate aggregate(const std::vector<CellResult>& cells) {
-  std::vector<double> e, gr, tot;
+  std::vector<double> e, gr, tot, se, sg;
   for (const auto& c : cells) {
     e.push_back(c.e.success_rate);
     gr.push_back(c.gr.success_rate);
     tot.push_back(c.total());
+    se.push_back(c.e.mean_score);
+    sg.push_back(c.gr.mean_score);
   }
-  return {spread_of(e), spread_of(gr), spread_of(tot)};
+  return {spread_of(e), spread_of(gr), spread_of(tot), spread_of(se), spread_of(sg)};
 }
 
 bool render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,

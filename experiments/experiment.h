@@ -93,6 +93,7 @@ class Experiment {
 // Mean ± spread over seeds of the cells of one (task, variant, configs, demos, method).
 struct Aggregate {
   Spread e, gr, total;
+  Spread score_e, score_gr;  // mean episode score (fm::EvalResult::mean_score)
 };
 Aggregate aggregate(const std::vector<CellResult>& cells);
 
@@ -115,15 +116,19 @@ namespace symflow::exp {
 
 // Success (mean of e and g_r) against the number of demonstrations, for every method of the
 // budget: runs the cells, writes <stem>.md/.csv/.json and the figure <stem>.png/.svg, and
-// returns the table.
+// returns the table. `with_score` adds the mean episode score (Push-T's coverage) to every cell
+// as "(score e / g_r)".
 Table demo_sweep(Experiment& x, const std::string& task, const std::string& variant,
                  fm::ConfigSet configs, const std::vector<int>& counts,
-                 const std::filesystem::path& stem, const std::string& title);
+                 const std::filesystem::path& stem, const std::string& title,
+                 bool with_score = false);
 
 // One data set per row, every method as columns "<method> e / g_r": a zero-shot or
-// fixed-data comparison. Writes <stem>.* and a bar figure.
+// fixed-data comparison. Writes <stem>.* and a bar figure. `with_score` adds the columns
+// "<method> score e" and "<method> score g_r" (mean episode score).
 Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
                         const std::vector<std::string>& row_labels,
-                        const std::filesystem::path& stem, const std::string& title);
+                        const std::filesystem::path& stem, const std::string& title,
+                        bool with_score = false);
 
 }  // namespace symflow::exp

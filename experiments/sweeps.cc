@@ -9,7 +9,7 @@ namespace symflow::exp {
 
 Table demo_sweep(Experiment& x, const std::string& task, const std::string& variant,
                  fm::ConfigSet configs, const std::vector<int>& counts,
-                 const std::filesystem::path& stem, const std::string& title) {
+                 const std::filesystem::path& stem, const std::string& title, bool with_score) {
   const Budget& b = x.budget();
   Table t;
   t.header = {"demos"};
@@ -23,8 +23,11 @@ Table demo_sweep(Experiment& x, const std::string& task, const std::string& vari
       for (int s = 0; s < b.seeds; ++s)
         cells.push_back(x.run_cell({task, variant, configs, n, fm::parse_method(m), uint64_t(s)}));
       const Aggregate a = aggregate(cells);
-      row.push_back(format_spread(a.e) + " / " + format_spread(a.gr) + " / " +
-                    format_spread(a.total));
+      std::string cell =
+          format_spread(a.e) + " / " + format_spread(a.gr) + " / " + format_spread(a.total);
+      if (with_score)
+        cell += " (score " + format_spread(a.score_e) + " / " + format_spread(a.score_gr) + ")";
+      row.push_back(cell);
       series[m].x.push_back(n);
       series[m].y.push_back(a.total.mean);
       series[m].err.push_back(a.total.std);
@@ -45,13 +48,18 @@ Table demo_sweep(Experiment& x, const std::string& task, const std::string& vari
 
 Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
                         const std::vector<std::string>& row_labels,
-                        const std::filesystem::path& stem, const std::string& title) {
+                        const std::filesystem::path& stem, const std::string& title,
+                        bool with_score) {
   const Budget& b = x.budget();
   Table t;
   t.header = {"data"};
   for (const auto& m : b.methods) {
     t.header.push_back(m + " e");
     t.header.push_back(m + " g_r");
+    if (with_score) {
+      t.header.push_back(m + " score e");
+      t.header.push_back(m + " score g_r");
+    }
   }
   std::vector<Series> series;
   for (const auto& m : b.methods) series.push_back(Series{m, {}, {}, {}});
@@ -75,6 +83,10 @@ Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
       const Aggregate a = aggregate(cells);
       row.push_back(format_spread(a.e));
       row.push_back(format_spread(a.gr));
+      if (with_score) {
+        row.push_back(format_spread(a.score_e));
+        row.push_back(format_spread(a.score_gr));
+      }
       series[k].x.push_back(cat);
       series[k].y.push_back(a.e.mean);
       series[k].err.push_back(a.e.std);

@@ -14,7 +14,8 @@ namespace symflow::fm {
 nlohmann::json EvalResult::to_json() const {
   return {{"episodes", episodes},     {"successes", successes}, {"success_rate", success_rate},
           {"std_error", std_error},   {"ci95_low", ci_low},     {"ci95_high", ci_high},
-          {"mean_steps", mean_steps}, {"success", success},     {"steps", steps}};
+          {"mean_steps", mean_steps}, {"success", success},     {"steps", steps},
+          {"mean_score", mean_score}, {"score", score}};
 }
 
 std::unique_ptr<sims::Env> make_task_env(const std::string& task, const std::string& variant) {
@@ -35,6 +36,7 @@ EvalResult evaluate(std::shared_ptr<const PolicyModel> model, const sims::Env& p
   r.episodes = o.episodes;
   r.success.assign(o.episodes, 0);
   r.steps.assign(o.episodes, 0);
+  r.score.assign(o.episodes, 0.0);
   std::exception_ptr error;
 #pragma omp parallel num_threads(o.threads)
   {
@@ -55,12 +57,14 @@ EvalResult evaluate(std::shared_ptr<const PolicyModel> model, const sims::Env& p
         env->reset(kEvalSeedOffset + o.seed + uint64_t(i), o.config);
         policy->reset(1, (o.seed + 1) * 0x9E3779B97F4A7C15ull + uint64_t(i));
         bool success = false;
+        double best = 0;
         int t = 0;
         for (; t < env->max_steps(); ++t) {
           env->observe(obs.data());
           policy->act(obs.data(), act.data());
           sims::StepResult s = env->step(act.data());
           if (s.success) success = true;
+          if (t == 0 || s.reward > best) best = s.reward;
           if (s.done) {
             ++t;
             break;
@@ -68,6 +72,7 @@ EvalResult evaluate(std::shared_ptr<const PolicyModel> model, const sims::Env& p
         }
         r.success[i] = success || env->success();
         r.steps[i] = t;
+        r.score[i] = best;
       } catch (...) {
 #pragma omp critical(symflow_eval_error)
         if (!error) error = std::current_exception();
@@ -75,11 +80,13 @@ EvalResult evaluate(std::shared_ptr<const PolicyModel> model, const sims::Env& p
     }
   }
   if (error) std::rethrow_exception(error);
-  double steps = 0;
-  for (int i = 0; i < o.episodes; ++i) {
+  double steps = 0, score = 0;
+  for (int i = 0; i < o.episodes; ++i) {  // in episode order: independent of the threads
     r.successes += r.success[i];
     steps += r.steps[i];
+    score += r.score[i];
   }
+  r.mean_score = score / o.episodes;
   const double n = o.episodes, p = r.successes / n;
   r.success_rate = p;
   r.std_error = std::sqrt(p * (1 - p) / n);

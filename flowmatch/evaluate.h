@@ -37,8 +37,13 @@ struct EvalResult {
   double std_error = 0;            // binomial standard error sqrt(p (1 - p) / n)
   double ci_low = 0, ci_high = 0;  // Wilson 95 % interval
   double mean_steps = 0;           // control steps per episode
-  std::vector<uint8_t> success;    // per episode
-  std::vector<int> steps;          // per episode
+  // Score of an episode: the largest reward any step returned (Push-T: the best coverage of
+  // the target, clip(coverage / 0.95, 0, 1), the score Diffusion Policy reports); mean over
+  // episodes. Partial progress shows here while the success rate is still 0.
+  double mean_score = 0;
+  std::vector<uint8_t> success;  // per episode
+  std::vector<int> steps;        // per episode
+  std::vector<double> score;     // per episode
   nlohmann::json to_json() const;
 };
 

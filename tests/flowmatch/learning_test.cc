@@ -347,8 +347,12 @@ TEST(Toy, MethodsCoverBothModes) {
         fm::method_name(m), s.sw, s.upper_frac, s.worst_frac_err, s.off_mode, eqerr);
     EXPECT_LT(s.sw, kSwBound) << fm::method_name(m);
     EXPECT_LT(std::abs(s.upper_frac - 0.5), kFracTol) << fm::method_name(m);
-    if (m == fm::Method::kEquivNet) EXPECT_LT(eqerr, 1e-5);
-    if (m == fm::Method::kBaseline) EXPECT_GT(eqerr, 1e-3);  // the check can see a broken one
+    if (m == fm::Method::kEquivNet) {
+      EXPECT_LT(eqerr, 1e-5);
+    }
+    if (m == fm::Method::kBaseline) {
+      EXPECT_GT(eqerr, 1e-3);  // the check can see a broken one
+    }
   }
 }
 
@@ -402,7 +406,24 @@ TEST(Policy, RecedingHorizonAndRunFolderOnToyReach) {
   fm::EvalResult r2 = fm::evaluate(dir, eo);
   EXPECT_EQ(r1.success, r2.success);
   EXPECT_EQ(r1.steps, r2.steps);
-  std::printf("[toy_reach smoke symaug] success e %.2f\n", r1.success_rate);
+  EXPECT_EQ(r1.score, r2.score);
+  // The score is the best reward of the episode; toy_reach's reward is minus the distance to the
+  // goal and success is a distance below 0.05, so a successful episode scores in (-0.05, 0) and
+  // a failed one at most -0.05.
+  ASSERT_EQ(r1.score.size(), size_t(eo.episodes));
+  double sum = 0;
+  for (int i = 0; i < eo.episodes; ++i) {
+    EXPECT_LT(r1.score[i], 0.0) << "episode " << i;
+    if (r1.success[i]) {
+      EXPECT_GT(r1.score[i], -0.05) << "episode " << i;
+    } else {
+      EXPECT_LE(r1.score[i], -0.05) << "episode " << i;
+    }
+    sum += r1.score[i];
+  }
+  EXPECT_DOUBLE_EQ(r1.mean_score, sum / eo.episodes);
+  std::printf("[toy_reach smoke symaug] success e %.2f, score %.3f\n", r1.success_rate,
+              r1.mean_score);
 
   // Receding horizon: a new chunk every T_a = 4 steps. Observations that change only after the
   // chunk boundary cannot change the queued actions.
