@@ -2,7 +2,6 @@
 #include "flowmatch/velocity.h"
 
 #include <algorithm>
-
 #include <stdexcept>
 
 namespace symflow::fm {
@@ -51,19 +50,19 @@ MLPVelocity::MLPVelocity(int obs_size, int chunk_size, const TrainConfig& c, nn:
   add_module("output", out_.get());
 }
 
+ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Var<float> k,
+                                 std::vector<float>& scratch) {
+  const int64_t B = a1_hat.shape()[0];
+  const float* kv = k.value();
+  scratch.resize(size_t(B));
+  for (int64_t i = 0; i < B; ++i) scratch[size_t(i)] = 1.0f / std::max(1.0f - kv[i], 0.05f);
+  ad::Var<float> scale = a1_hat.tape->constant(scratch.data(), {B});
+  return ad::mul_col(ad::sub(a1_hat, a), scale);
+}
+
 ad::Var<float> MLPVelocity::forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) {
   ad::Var<float> out = raw_forward(obs, a, k);  // (B, chunk)
-  if (!clean_) return out;
-  // v = (a1_hat - a_k) / max(1 - k, 0.05): one positive scalar per row, so the map from a1_hat
-  // to v is linear in a_k with a scalar factor and the C2 average stays exactly equivariant.
-  const int64_t B = out.shape()[0];
-  const float* kv = k.value();
-  ad::Tape<float>& tape = *out.tape;
-  std::vector<float>& w = inv_one_minus_k_;
-  w.resize(size_t(B));
-  for (int64_t i = 0; i < B; ++i) w[size_t(i)] = 1.0f / std::max(1.0f - kv[i], 0.05f);
-  ad::Var<float> scale = tape.constant(w.data(), {B});
-  return ad::mul_col(ad::sub(out, a), scale);
+  return clean_ ? clean_to_velocity(out, a, k, inv_one_minus_k_) : out;
 }
 
 ad::Var<float> MLPVelocity::raw_forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) {
@@ -137,8 +136,9 @@ std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs
   }
   if (c.arch != "mlp") throw std::invalid_argument("velocity field: unknown arch '" + c.arch + "'");
   if (c.method == Method::kEquivNet && c.equivnet_arch == "etransformer")
-    throw std::invalid_argument("velocity field: equivnet_arch 'etransformer' needs arch "
-                                "'transformer'");
+    throw std::invalid_argument(
+        "velocity field: equivnet_arch 'etransformer' needs arch "
+        "'transformer'");
   if (c.method == Method::kEquivNet && c.equivnet_arch == "emlp") {
 #ifdef SYMFLOW_FM_HAVE_EMLP
     return make_emlp_velocity(c, chunk_size, obs_rep, chunk_rep, rng);

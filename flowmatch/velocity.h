@@ -100,6 +100,13 @@ std::unique_ptr<VelocityField> make_etransformer_velocity(const TrainConfig& c, 
                                                           nn::Rng& rng);
 #endif
 
+// TrainConfig::output = "clean": the network's output a1_hat (B, C) is the predicted clean chunk
+// and the velocity is v = (a1_hat - a_k) / max(1 - k, 0.05), one positive scalar per row, so an
+// equivariant a1_hat gives an equivariant v. `scratch` holds the (B) factors (reused by callers
+// across forward passes so the training step allocates nothing).
+ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Var<float> k,
+                                 std::vector<float>& scratch);
+
 // Applies a signed permutation to every row of x (..., D) on the tape.
 ad::Var<float> apply_rep(ad::Var<float> x, const eq::SignedPerm& p);
 

@@ -97,18 +97,6 @@ ad::Var<float> chunk_of(const TokenLayout& L, ad::Var<float> y) {
   return ad::reshape(ad::slice(y, 1, L.H, L.Tp), ad::Shape{B, int64_t(L.Tp) * L.d_act});
 }
 
-// output = "clean": out is the predicted clean chunk a1_hat, v = (a1_hat - a_k) / max(1 - k,
-// 0.05) (the formula of MLPVelocity): one positive scalar per row, so equivariance is kept.
-ad::Var<float> clean_to_velocity(ad::Var<float> out, ad::Var<float> a, ad::Var<float> k,
-                                 std::vector<float>& w) {
-  const int64_t B = out.shape()[0];
-  const float* kv = k.value();
-  w.resize(size_t(B));
-  for (int64_t i = 0; i < B; ++i) w[size_t(i)] = 1.0f / std::max(1.0f - kv[i], 0.05f);
-  ad::Var<float> scale = out.tape->constant(w.data(), {B});
-  return ad::mul_col(ad::sub(out, a), scale);
-}
-
 // The plain transformer: tokens -> Linear(D, width) + learned positions -> pre-norm encoder
 // (RMSNorm, GELU MLP of 4 width, final norm) -> Linear(width, d_act) on the action tokens.
 // RMSNorm and tanh-GELU as in eq::ETransformerEncoder, so the two differ only by the constraint.
