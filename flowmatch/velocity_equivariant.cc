@@ -16,7 +16,8 @@ class EMLPVelocity : public VelocityField {
  public:
   EMLPVelocity(int chunk_size, const TrainConfig& c, const eq::SignedPerm& obs_rep,
                const eq::SignedPerm& chunk_rep, nn::Rng& rng)
-      : temb_(c.time_dim, nn::SinusoidalOptions{.scale = c.time_scale}) {
+      : clean_(c.output == "clean"),
+        temb_(c.time_dim, nn::SinusoidalOptions{.scale = c.time_scale}) {
     (void)chunk_size;
     eq::GroupPtr G = eq::c2();
     eq::Representation obs = eq::signed_permutation(G, {obs_rep}, "obs_history");
@@ -32,12 +33,15 @@ class EMLPVelocity : public VelocityField {
     add_module("emlp", net_.get());
   }
   ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override {
-    return net_->forward(ad::concat({obs, a, temb_.forward(k)}, 1));
+    ad::Var<float> out = net_->forward(ad::concat({obs, a, temb_.forward(k)}, 1));
+    return clean_ ? clean_to_velocity(out, a, k, inv_one_minus_k_) : out;
   }
 
  private:
+  bool clean_;  // TrainConfig::output == "clean": the EMLP predicts the clean chunk
   nn::SinusoidalTimeEmbedding<float> temb_;
   std::unique_ptr<eq::EMLP<float>> net_;
+  std::vector<float> inv_one_minus_k_;  // (B) scratch of the clean output
 };
 
 }  // namespace

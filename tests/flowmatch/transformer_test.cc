@@ -224,6 +224,40 @@ TEST(TransformerVelocity, EquivariantFieldsAreEquivariantPlainIsNot) {
 }
 #endif
 
+// output = "clean" means v = (f - a) / max(1 - k, 0.05) for the same network f (same seed, same
+// weights) as output = "velocity", for every field a config can build.
+TEST(VelocityOutput, EveryFieldHonoursTheCleanOutput) {
+  OneThread one;
+  std::vector<fm::TrainConfig> configs = {small_config(fm::Method::kBaseline)};
+  configs.back().arch = "mlp";
+  configs.push_back(small_config(fm::Method::kBaseline));
+#ifdef SYMFLOW_FM_HAVE_EMLP
+  configs.push_back(small_config(fm::Method::kEquivNet, "emlp"));
+  configs.back().arch = "mlp";
+  configs.push_back(small_config(fm::Method::kEquivNet, "etransformer"));
+#endif
+  const Inputs in = random_inputs(8, 41);
+  for (fm::TrainConfig c : configs) {
+    const std::string name = c.arch + "/" + fm::method_name(c.method) + "/" + c.equivnet_arch;
+    c.output = "velocity";
+    c.validate();
+    auto fv = build(c, 5);
+    c.output = "clean";
+    auto fc = build(c, 5);
+    const std::vector<float> v = run(*fv, in), vc = run(*fc, in);
+    double err = 0, mag = 0;
+    for (int i = 0; i < in.B; ++i)
+      for (int j = 0; j < kChunk; ++j) {
+        const size_t ij = size_t(i) * kChunk + j;
+        const double want = (v[ij] - in.a[ij]) / std::max(1.0 - in.k[i], 0.05);
+        err = std::max(err, std::abs(vc[ij] - want) / (1 + std::abs(want)));
+        mag = std::max(mag, std::abs(want));
+      }
+    EXPECT_GT(mag, 0.1) << name;
+    EXPECT_LT(err, 1e-5) << name;
+  }
+}
+
 TEST(TransformerVelocity, ConfigChecksNameTheField) {
   auto expect_bad = [](fm::TrainConfig c, const std::string& field) {
     try {
