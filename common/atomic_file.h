@@ -4,7 +4,8 @@
 // AtomicFile: the bytes are written under a temporary name in the destination's folder and
 // renamed into place once complete. rename(2) within one file system is atomic, so a reader (or a
 // run interrupted by Ctrl-C, a full disk or an exception) sees either the old file or the
-// complete new one, never half a file.
+// complete new one, never half a file. The file's data is fsync'ed before the rename, so a
+// machine crash cannot leave the new name on data that never reached the disk.
 #pragma once
 
 #include <filesystem>
@@ -27,8 +28,9 @@ class AtomicFile {
   const std::filesystem::path& tmp() const { return tmp_; }
   const std::filesystem::path& path() const { return path_; }
 
-  // Renames the temporary file onto path(). Throws std::runtime_error naming both files if the
-  // temporary file is missing or the rename fails (the temporary file is then removed).
+  // Flushes the temporary file to disk (fsync), renames it onto path(), then fsyncs the folder
+  // (best effort). Throws std::runtime_error naming both files if the temporary file is missing
+  // or the fsync or the rename fails (the temporary file is then removed).
   void commit();
 
  private:

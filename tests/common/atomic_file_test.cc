@@ -1,6 +1,7 @@
 #include "common/atomic_file.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -9,13 +10,15 @@
 #include <stdexcept>
 #include <string>
 
+#include "tests/support/scratch.h"
+
 namespace fs = std::filesystem;
 
 namespace {
 
+// A fresh folder inside this process's own scratch folder (unique per run).
 fs::path scratch(const std::string& name) {
-  fs::path d =
-      fs::temp_directory_path() / ("symflow_atomic_" + std::to_string(::getpid()) + "_" + name);
+  fs::path d = symflow::test::scratch_path(name);
   fs::remove_all(d);
   fs::create_directories(d);
   return d;
@@ -32,6 +35,12 @@ int count_files(const fs::path& dir) {
   int n = 0;
   for (const auto& e : fs::recursive_directory_iterator(dir))
     if (e.is_regular_file()) ++n;
+  return n;
+}
+
+int count_entries(const fs::path& dir) {
+  int n = 0;
+  for (auto it = fs::directory_iterator(dir); it != fs::directory_iterator(); ++it) ++n;
   return n;
 }
 
@@ -94,6 +103,47 @@ TEST(AtomicFile, FolderThatIsAFileIsAClearError) {
     EXPECT_NE(std::string(e.what()).find("x.txt"), std::string::npos) << e.what();
   }
   EXPECT_EQ(slurp(d / "plain"), "a file, not a folder");
+  fs::remove_all(d);
+}
+
+TEST(AtomicFile, FsyncFailureRemovesTheTemporaryAndNamesTheFile) {
+  // A FIFO under the temporary name: open succeeds (non-blocking) but fsync(2) fails (EINVAL),
+  // the failure a full or failing disk would give at the flush.
+  const fs::path d = scratch("fsync");
+  const fs::path p = d / "ckpt.bin";
+  std::string msg;
+  {
+    symflow::AtomicFile f(p);
+    ASSERT_EQ(::mkfifo(f.tmp().c_str(), 0600), 0);
+    try {
+      f.commit();
+    } catch (const std::runtime_error& e) {
+      msg = e.what();
+    }
+    EXPECT_FALSE(fs::exists(fs::symlink_status(f.tmp()))) << "temporary left behind";
+  }
+  EXPECT_NE(msg.find("ckpt.bin"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("fsync"), std::string::npos) << msg;
+  EXPECT_FALSE(fs::exists(p));
+  EXPECT_EQ(count_entries(d), 0);
+  fs::remove_all(d);
+}
+
+TEST(AtomicFile, RenameFailureRemovesTheTemporaryAndKeepsTheTarget) {
+  // The target is a non-empty folder: the data is written and flushed, the rename fails.
+  const fs::path d = scratch("rename");
+  const fs::path p = d / "taken";
+  fs::create_directories(p);
+  symflow::write_file_atomic(p / "inside.txt", "keep");
+  std::string msg;
+  try {
+    symflow::write_file_atomic(p, "new bytes");
+  } catch (const std::runtime_error& e) {
+    msg = e.what();
+  }
+  EXPECT_NE(msg.find("cannot rename"), std::string::npos) << msg;
+  EXPECT_EQ(count_entries(d), 1);  // only the folder: no temporary beside it
+  EXPECT_EQ(slurp(p / "inside.txt"), "keep");
   fs::remove_all(d);
 }
 
