@@ -56,13 +56,18 @@ constexpr bool act_needs_input(Act a) {
 // branch-free polynomial versions the compiler turns into SIMD code. Accuracy (tested against
 // double in precision_test): exp within 2 ulp; tanh, erf within ~2e-7 absolute.
 
-// e^x for float; inputs are clamped to [-87, 88] (results stay normal and finite).
+// e^x for float, with std::exp's limits: NaN for NaN, +inf above ln(FLT_MAX) ~ 88.72 (and for
+// +inf), subnormal results down to ~ -103.97 and 0 below (and for -inf). Branch-free: the
+// limits are selects, so the loops that call it still vectorise.
 inline float fast_exp(float x) {
-  x = std::min(std::max(x, -87.0f), 88.0f);
+  // Clamp first, in an order that also replaces NaN (both comparisons are false for NaN), so the
+  // integer conversion below only ever sees n in [-150, 128].
+  float xc = x > -104.0f ? x : -104.0f;
+  xc = xc < 89.0f ? xc : 89.0f;
   // x = n ln2 + r, |r| <= ln2 / 2; n by round-to-nearest with the 1.5 * 2^23 trick.
   const float kMagic = 12582912.0f;
-  const float n = (x * 1.44269504088896341f + kMagic) - kMagic;
-  const float r = (x - n * 0.693359375f) + n * 2.12194440e-4f;
+  const float n = (xc * 1.44269504088896341f + kMagic) - kMagic;
+  const float r = (xc - n * 0.693359375f) + n * 2.12194440e-4f;
   // Cephes expf polynomial.
   float p = 1.9875691500e-4f;
   p = p * r + 1.3981999507e-3f;
@@ -71,10 +76,17 @@ inline float fast_exp(float x) {
   p = p * r + 1.6666665459e-1f;
   p = p * r + 5.0000001201e-1f;
   p = p * r * r + r + 1.0f;
-  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
-  float scale;
-  std::memcpy(&scale, &bits, sizeof(scale));
-  return p * scale;
+  // 2^n as two normal factors 2^n1 2^n2 (n1 = n / 2 rounded toward zero, n2 = n - n1, both in
+  // [-75, 64]): p 2^n1 2^n2 rounds once into the subnormal range below 2^-126 and overflows to
+  // +inf above FLT_MAX, as std::exp does.
+  const int32_t ni = static_cast<int32_t>(n);
+  const int32_t n1 = ni / 2, n2 = ni - n1;
+  const int32_t bits1 = (n1 + 127) << 23, bits2 = (n2 + 127) << 23;
+  float scale1, scale2;
+  std::memcpy(&scale1, &bits1, sizeof(scale1));
+  std::memcpy(&scale2, &bits2, sizeof(scale2));
+  const float y = (p * scale1) * scale2;
+  return x == x ? y : x;  // NaN in, NaN out
 }
 
 // tanh for float: an odd Taylor polynomial for |x| < 0.25 (error < 3e-9), 1 - 2 / (e^{2|x|} + 1)
@@ -125,7 +137,7 @@ inline T erf_of(T x) {
 template <class T>
 inline T sigmoid_of(T z) {
   if constexpr (std::is_same_v<T, float>) {
-    // fast_exp clamps, so e^{-z} never overflows to inf.
+    // e^{-z} = +inf for z < -88.7 gives 1 / inf = 0, the limit (and NaN stays NaN).
     return 1.0f / (1.0f + fast_exp(-z));
   } else {
     // Stable for both signs.

@@ -35,10 +35,33 @@ struct Shape {
       dim[i++] = d;
     }
   }
+  // Element count of a shape built by code (dimensions known to be sane).
   int64_t numel() const {
     int64_t n = 1;
     for (int i = 0; i < rank; ++i) n *= dim[i];
     return n;
+  }
+  // Element count of a shape read from a file or other untrusted input: throws
+  // std::invalid_argument for a rank outside [0, 4] or a negative dimension, and
+  // std::overflow_error when the product of the non-zero dimensions exceeds int64 (so every
+  // stride of the shape fits as well, whatever the order of the dimensions).
+  int64_t numel_checked() const {
+    if (rank < 0 || rank > kMaxRank)
+      throw std::invalid_argument("Shape: rank " + std::to_string(rank) + " is outside [0, 4]");
+    int64_t n = 1;
+    bool zero = false;
+    for (int i = 0; i < rank; ++i) {
+      if (dim[i] < 0)
+        throw std::invalid_argument("Shape " + str() + ": dimension " + std::to_string(i) +
+                                    " is negative");
+      if (dim[i] == 0) {
+        zero = true;
+        continue;
+      }
+      if (__builtin_mul_overflow(n, dim[i], &n))
+        throw std::overflow_error("Shape " + str() + ": the element count overflows int64");
+    }
+    return zero ? 0 : n;
   }
   int64_t operator[](int i) const { return dim[i]; }
   bool operator==(const Shape& o) const {

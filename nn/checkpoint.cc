@@ -1,5 +1,6 @@
 #include "nn/checkpoint.h"
 
+#include <cmath>
 #include <cstdio>
 #include <set>
 #include <stdexcept>
@@ -39,29 +40,38 @@ std::string format_double(double v) {
   return buf;
 }
 
-int64_t parse_int(const SafeTensors& st, const std::string& key) {
+// A count in the metadata (a step or an update count): a non-negative decimal integer.
+int64_t parse_count(const SafeTensors& st, const std::string& key) {
   const std::string& s = st.meta(key);
+  long long v = -1;
   try {
     size_t pos = 0;
-    const long long v = std::stoll(s, &pos);
-    if (pos != s.size()) throw std::invalid_argument(s);
-    return v;
+    v = std::stoll(s, &pos);
+    if (pos != s.size()) v = -1;
   } catch (const std::exception&) {
-    throw std::runtime_error(label(st) + ": metadata '" + key + "' = '" + s +
-                             "' is not an integer");
+    v = -1;
   }
+  if (v < 0)
+    throw std::runtime_error(label(st) + ": metadata '" + key + "' = '" + s +
+                             "' is not a non-negative integer");
+  return v;
 }
 
-double parse_double(const SafeTensors& st, const std::string& key) {
+// A learning rate in the metadata: a finite number >= 0 (a NaN would silently train nothing).
+double parse_rate(const SafeTensors& st, const std::string& key) {
   const std::string& s = st.meta(key);
+  double v = std::nan("");
   try {
     size_t pos = 0;
-    const double v = std::stod(s, &pos);
-    if (pos != s.size()) throw std::invalid_argument(s);
-    return v;
+    v = std::stod(s, &pos);
+    if (pos != s.size()) v = std::nan("");
   } catch (const std::exception&) {
-    throw std::runtime_error(label(st) + ": metadata '" + key + "' = '" + s + "' is not a number");
+    v = std::nan("");
   }
+  if (!(std::isfinite(v) && v >= 0))
+    throw std::runtime_error(label(st) + ": metadata '" + key + "' = '" + s +
+                             "' is not a finite number >= 0");
+  return v;
 }
 
 bool starts_with(const std::string& s, const std::string& p) { return s.rfind(p, 0) == 0; }
@@ -121,8 +131,8 @@ void get_optimizer(const SafeTensors& st, Optimizer<T>& opt, const std::string& 
       throw std::runtime_error(label(st) + ": extra optimiser tensor '" + name + "'");
   for (const OptimizerState<T>& s : state)
     read_checked(st, prefix + s.param_name + "." + s.slot, *s.buffer);
-  opt.set_step_count(parse_int(st, prefix + "step"));
-  opt.set_lr(parse_double(st, prefix + "lr"));
+  opt.set_step_count(parse_count(st, prefix + "step"));
+  opt.set_lr(parse_rate(st, prefix + "lr"));
 }
 
 template <class T>
@@ -140,7 +150,7 @@ void get_ema(const SafeTensors& st, EMA<T>& ema, const std::string& prefix) {
     if (starts_with(name, prefix) && !expected.count(name))
       throw std::runtime_error(label(st) + ": extra EMA tensor '" + name + "'");
   for (const OptimizerState<T>& s : state) read_checked(st, prefix + s.param_name, *s.buffer);
-  ema.set_num_updates(parse_int(st, prefix + "num_updates"));
+  ema.set_num_updates(parse_count(st, prefix + "num_updates"));
 }
 
 template <class T>

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <climits>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -130,16 +131,18 @@ void SafeTensors::save(const std::string& path) const {
   out.commit();
 }
 
-SafeTensors SafeTensors::load(const std::string& path) {
-  std::ifstream f(path, std::ios::binary | std::ios::ate);
-  if (!f) throw file_error(path, "cannot open for reading");
-  const uint64_t file_size = static_cast<uint64_t>(f.tellg());
-  f.seekg(0);
+// ---- loading: header length, header JSON, one entry per tensor, layout, data ------------------
+
+namespace {
+
+// Step 1: the 8-byte little-endian header length N, checked against the file size.
+uint64_t read_header_length(std::istream& in, uint64_t file_size, const std::string& path) {
   if (file_size < 8)
     throw file_error(path, "truncated: " + std::to_string(file_size) +
                                " bytes, shorter than the 8-byte header length");
   unsigned char len[8];
-  f.read(reinterpret_cast<char*>(len), 8);
+  in.read(reinterpret_cast<char*>(len), 8);
+  if (!in) throw file_error(path, "read error in the header length");
   uint64_t n = 0;
   for (int i = 0; i < 8; ++i) n |= static_cast<uint64_t>(len[i]) << (8 * i);
   if (n > kMaxHeaderBytes)
@@ -148,93 +151,167 @@ SafeTensors SafeTensors::load(const std::string& path) {
   if (n > file_size - 8)
     throw file_error(path, "truncated: header length " + std::to_string(n) + " bytes but only " +
                                std::to_string(file_size - 8) + " bytes follow");
+  return n;
+}
+
+// Step 2: the header, a JSON object of N bytes.
+nlohmann::json read_header_json(std::istream& in, uint64_t n, const std::string& path) {
   std::string text(n, '\0');
-  f.read(text.data(), static_cast<std::streamsize>(n));
-  if (!f) throw file_error(path, "read error in the header");
+  in.read(text.data(), static_cast<std::streamsize>(n));
+  if (!in) throw file_error(path, "read error in the header");
   nlohmann::json header;
   try {
     header = nlohmann::json::parse(text);
-  } catch (const std::exception& ex) {
+  } catch (const nlohmann::json::exception& ex) {
     throw file_error(path,
                      std::string("corrupt: the header is not valid JSON (") + ex.what() + ")");
   }
   if (!header.is_object()) throw file_error(path, "corrupt: the header is not a JSON object");
+  return header;
+}
 
-  const uint64_t data_size = file_size - 8 - n;
-  SafeTensors st;
-  st.source_ = path;
-  // (begin, end, name) of every tensor, to check that the data has no holes or overlaps.
-  std::vector<std::tuple<uint64_t, uint64_t, std::string>> ranges;
-  for (auto it = header.begin(); it != header.end(); ++it) {
-    const std::string& name = it.key();
-    const nlohmann::json& v = it.value();
-    if (name == "__metadata__") {
-      if (!v.is_object()) throw file_error(path, "corrupt: __metadata__ is not an object");
-      for (auto m = v.begin(); m != v.end(); ++m) {
-        if (!m.value().is_string())
-          throw file_error(path, "corrupt: metadata value of '" + m.key() + "' is not a string");
-        st.metadata_[m.key()] = m.value().get<std::string>();
-      }
-      continue;
-    }
-    try {
-      const std::string dt = v.at("dtype").get<std::string>();
-      DType dtype;
-      if (dt == "F32")
-        dtype = DType::kF32;
-      else if (dt == "F64")
-        dtype = DType::kF64;
-      else
-        throw file_error(
-            path, "tensor '" + name + "': dtype " + dt + " is not supported (only F32 and F64)");
-      const nlohmann::json& js = v.at("shape");
-      if (!js.is_array() || js.size() > static_cast<size_t>(ad::kMaxRank))
-        throw file_error(path, "tensor '" + name + "': shape must be an array of rank <= 4");
-      ad::Shape shape;
-      shape.rank = static_cast<int>(js.size());
-      for (int i = 0; i < shape.rank; ++i) {
-        const int64_t d = js[i].get<int64_t>();
-        if (d < 0) throw file_error(path, "tensor '" + name + "': negative dimension");
-        shape.dim[i] = d;
-      }
-      const nlohmann::json& off = v.at("data_offsets");
-      if (!off.is_array() || off.size() != 2)
-        throw file_error(path, "tensor '" + name + "': data_offsets must be [begin, end]");
-      const uint64_t b = off[0].get<uint64_t>(), e = off[1].get<uint64_t>();
-      if (e < b) throw file_error(path, "corrupt: tensor '" + name + "' has end < begin");
-      if (e > data_size)
-        throw file_error(path, "truncated: tensor '" + name + "' ends at data byte " +
-                                   std::to_string(e) + " but the file holds " +
-                                   std::to_string(data_size) + " data bytes");
-      const uint64_t want = static_cast<uint64_t>(shape.numel()) * dtype_size(dtype);
-      if (e - b != want)
-        throw file_error(path, "corrupt: tensor '" + name + "' of shape " + shape.str() + " " + dt +
-                                   " needs " + std::to_string(want) + " bytes, offsets give " +
-                                   std::to_string(e - b));
-      ranges.emplace_back(b, e, name);
-      st.tensors_[name] = Entry{dtype, shape, {}};
-    } catch (const nlohmann::json::exception& ex) {
-      throw file_error(path, "corrupt: entry '" + name + "' is malformed (" + ex.what() + ")");
-    }
+// The "__metadata__" entry: an object of strings.
+std::map<std::string, std::string> parse_metadata(const nlohmann::json& v,
+                                                  const std::string& path) {
+  if (!v.is_object()) throw file_error(path, "corrupt: __metadata__ is not an object");
+  std::map<std::string, std::string> meta;
+  for (auto m = v.begin(); m != v.end(); ++m) {
+    if (!m.value().is_string())
+      throw file_error(path, "corrupt: metadata value of '" + m.key() + "' is not a string");
+    meta[m.key()] = m.value().get<std::string>();
   }
-  std::sort(ranges.begin(), ranges.end());
+  return meta;
+}
+
+// A tensor entry of the header, validated.
+struct EntrySpec {
+  std::string name;
+  DType dtype;
+  ad::Shape shape;
+  uint64_t begin, end;  // byte offsets in the data section
+};
+
+// A non-negative JSON integer (a float, a negative number or anything else is refused: a
+// conversion of 1e30 to an integer would be undefined).
+bool json_uint(const nlohmann::json& j, uint64_t* out) {
+  if (!j.is_number_unsigned()) return false;
+  *out = j.get<uint64_t>();
+  return true;
+}
+
+// Step 3: one tensor's entry {"dtype": ..., "shape": [...], "data_offsets": [b, e]}, checked
+// against itself and the size of the data section.
+EntrySpec parse_entry(const std::string& name, const nlohmann::json& v, uint64_t data_size,
+                      const std::string& path) {
+  const std::string t = "tensor '" + name + "'";
+  if (!v.is_object()) throw file_error(path, "corrupt: " + t + ": the entry is not an object");
+  for (const char* key : {"dtype", "shape", "data_offsets"})
+    if (!v.contains(key)) throw file_error(path, "corrupt: " + t + ": no \"" + key + "\"");
+  EntrySpec e{name, DType::kF32, {}, 0, 0};
+  const nlohmann::json& dt = v["dtype"];
+  if (!dt.is_string()) throw file_error(path, "corrupt: " + t + ": dtype is not a string");
+  if (dt == "F32")
+    e.dtype = DType::kF32;
+  else if (dt == "F64")
+    e.dtype = DType::kF64;
+  else
+    throw file_error(
+        path, t + ": dtype " + dt.get<std::string>() + " is not supported (only F32 and F64)");
+
+  const nlohmann::json& js = v["shape"];
+  if (!js.is_array() || js.size() > static_cast<size_t>(ad::kMaxRank))
+    throw file_error(path, "corrupt: " + t + ": shape must be an array of rank <= 4");
+  e.shape.rank = static_cast<int>(js.size());
+  for (int i = 0; i < e.shape.rank; ++i) {
+    uint64_t d = 0;
+    if (!json_uint(js[i], &d) || d > static_cast<uint64_t>(INT64_MAX))
+      throw file_error(path, "corrupt: " + t + ": shape entry " + std::to_string(i) + " (" +
+                                 js[i].dump() + ") is not a non-negative 64-bit integer");
+    e.shape.dim[i] = static_cast<int64_t>(d);
+  }
+  int64_t numel = 0;
+  try {
+    numel = e.shape.numel_checked();
+  } catch (const std::exception& ex) {
+    throw file_error(path, "corrupt: " + t + ": " + ex.what());
+  }
+  uint64_t want = 0;
+  if (__builtin_mul_overflow(static_cast<uint64_t>(numel), dtype_size(e.dtype), &want))
+    throw file_error(
+        path, "corrupt: " + t + " of shape " + e.shape.str() + " needs more than 2^64 bytes");
+
+  const nlohmann::json& off = v["data_offsets"];
+  if (!off.is_array() || off.size() != 2 || !json_uint(off[0], &e.begin) ||
+      !json_uint(off[1], &e.end))
+    throw file_error(path, "corrupt: " + t +
+                               ": data_offsets must be [begin, end], two "
+                               "non-negative integers");
+  if (e.end < e.begin) throw file_error(path, "corrupt: " + t + " has end < begin");
+  if (e.end > data_size)
+    throw file_error(path, "truncated: " + t + " ends at data byte " + std::to_string(e.end) +
+                               " but the file holds " + std::to_string(data_size) + " data bytes");
+  if (e.end - e.begin != want)
+    throw file_error(path, "corrupt: " + t + " of shape " + e.shape.str() + " " +
+                               dtype_name(e.dtype) + " needs " + std::to_string(want) +
+                               " bytes, offsets give " + std::to_string(e.end - e.begin));
+  return e;
+}
+
+// The tensors must tile the data section exactly: sorted by offset, no hole, no overlap, no
+// trailing bytes. Sorts `entries` by offset.
+void check_layout(std::vector<EntrySpec>& entries, uint64_t data_size, const std::string& path) {
+  std::sort(entries.begin(), entries.end(), [](const EntrySpec& a, const EntrySpec& b) {
+    return std::tie(a.begin, a.end, a.name) < std::tie(b.begin, b.end, b.name);
+  });
   uint64_t expect = 0;
-  for (const auto& [b, e, name] : ranges) {
-    if (b != expect)
-      throw file_error(path, "corrupt: tensor '" + name + "' starts at data byte " +
-                                 std::to_string(b) + ", expected " + std::to_string(expect) +
+  for (const EntrySpec& e : entries) {
+    if (e.begin != expect)
+      throw file_error(path, "corrupt: tensor '" + e.name + "' starts at data byte " +
+                                 std::to_string(e.begin) + ", expected " + std::to_string(expect) +
                                  " (hole or overlap)");
-    expect = e;
+    expect = e.end;
   }
   if (expect != data_size)
     throw file_error(path, "corrupt: " + std::to_string(data_size - expect) +
                                " trailing bytes after the last tensor");
-  std::vector<unsigned char> data(data_size);
-  f.read(reinterpret_cast<char*>(data.data()), static_cast<std::streamsize>(data_size));
-  if (!f) throw file_error(path, "read error in the data");
-  for (const auto& [b, e, name] : ranges)
-    st.tensors_[name].bytes.assign(data.begin() + static_cast<std::ptrdiff_t>(b),
-                                   data.begin() + static_cast<std::ptrdiff_t>(e));
+}
+
+}  // namespace
+
+SafeTensors SafeTensors::load(const std::string& path) {
+  std::ifstream f(path, std::ios::binary | std::ios::ate);
+  if (!f) throw file_error(path, "cannot open for reading");
+  const std::streamoff end = f.tellg();
+  if (end < 0) throw file_error(path, "cannot determine the file size");
+  f.seekg(0);
+  return from_stream(f, static_cast<uint64_t>(end), path);
+}
+
+SafeTensors SafeTensors::from_stream(std::istream& in, uint64_t size, const std::string& source) {
+  const uint64_t n = read_header_length(in, size, source);
+  const nlohmann::json header = read_header_json(in, n, source);
+  const uint64_t data_size = size - 8 - n;
+
+  SafeTensors st;
+  st.source_ = source;
+  std::vector<EntrySpec> entries;
+  for (auto it = header.begin(); it != header.end(); ++it) {
+    if (it.key() == "__metadata__")
+      st.metadata_ = parse_metadata(it.value(), source);
+    else
+      entries.push_back(parse_entry(it.key(), it.value(), data_size, source));
+  }
+  check_layout(entries, data_size, source);
+
+  // Step 4: the data, tensor after tensor in file order (the layout check made them contiguous).
+  for (const EntrySpec& e : entries) {
+    Entry& dst = st.tensors_[e.name] = Entry{e.dtype, e.shape, {}};
+    dst.bytes.resize(e.end - e.begin);
+    if (dst.bytes.empty()) continue;
+    in.read(reinterpret_cast<char*>(dst.bytes.data()),
+            static_cast<std::streamsize>(dst.bytes.size()));
+    if (!in) throw file_error(source, "read error in the data of tensor '" + e.name + "'");
+  }
   return st;
 }
 

@@ -22,6 +22,7 @@
 #pragma once
 
 #include <cstdint>
+#include <istream>
 #include <map>
 #include <string>
 #include <vector>
@@ -86,9 +87,14 @@ class SafeTensors {
   // Writes the file to `path` + ".tmp" and renames it over `path` (a crash never leaves a
   // half-written checkpoint under the real name). Tensors are stored in name order.
   void save(const std::string& path) const;
-  // Reads and validates a whole file; a short, truncated or malformed file throws an error that
-  // names the file and what was wrong.
+  // Reads and validates a whole file; a short, truncated or malformed file throws
+  // std::runtime_error naming the file, the tensor and what was wrong, e.g.
+  //   "safetensors file 'ckpt.safetensors': corrupt: tensor 'w': Shape (4611686018427387904, 4):
+  //    the element count overflows int64".
   static SafeTensors load(const std::string& path);
+  // The same from `size` bytes of a stream (what load() does after opening the file); `source`
+  // names the bytes in error messages. Validates the header before reading any tensor data.
+  static SafeTensors from_stream(std::istream& in, uint64_t size, const std::string& source);
 
   // The file a SafeTensors was loaded from ("" when built in memory); used in error messages.
   const std::string& source() const { return source_; }

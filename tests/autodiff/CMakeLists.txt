@@ -10,3 +10,5 @@ symflow_test(autodiff_precision_test SOURCES precision_test.cc LIBS symflow::aut
 # must be freed with the same allocator, so this test is compiled for the baseline ISA too
 # (with -march=native, AVX makes Eigen use its own 64-byte aligned allocator).
 target_compile_options(autodiff_ceres_test PRIVATE -march=x86-64)
+symflow_test(autodiff_act_math_test SOURCES act_math_test.cc LIBS symflow::autodiff TIMEOUT 60
+             LABELS autodiff)

@@ -3,6 +3,7 @@
 symflow_test(nn_optim_test SOURCES optim_test.cc LIBS nn TIMEOUT 60)
 symflow_test(nn_checkpoint_test SOURCES checkpoint_test.cc LIBS nn nlohmann_json::nlohmann_json
              TIMEOUT 60)
+symflow_test(nn_safetensors_hostile_test SOURCES safetensors_hostile_test.cc LIBS nn TIMEOUT 60)
 if(TARGET autodiff)
   foreach(t module ceres alloc)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
