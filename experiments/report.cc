@@ -1,9 +1,14 @@
 #include "experiments/report.h"
 
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -94,14 +99,89 @@ void Table::write(const fs::path& stem) const {
   write_file_atomic(fs::path(stem.string() + ".json"), json().dump(2) + "\n");
 }
 
+// A gnuplot string literal holding `s` as plain text. Single-quoted: gnuplot runs `...` inside
+// double-quoted strings as a shell command and expands backslash escapes there, but takes a
+// single-quoted string literally ('' stands for one quote). A line break would end the command
+// and start another, so control characters become spaces.
 static std::string gp_quote(const std::string& s) {
-  std::string q = "\"";
+  std::string q = "'";
   for (char c : s) {
-    if (c == '"' || c == '\\') q += '\\';
-    q += c;
+    if (c == '\'') {
+      q += "''";
+    } else if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+      q += ' ';
+    } else {
+      q += c;
+    }
   }
-  return q + "\"";
+  return q + "'";
 }
+
+extern "C" char** environ;
+
+namespace {
+
+// The outcome of a program run without a shell.
+struct ProcessResult {
+  bool started = false;  // false: `error` says why it could not be started
+  int exit_status = -1;  // its exit status when it exited, else -1
+  int signal = 0;        // the signal that ended it, else 0
+  std::string output;    // what it wrote to stdout and stderr
+  std::string error;
+};
+
+// Runs args[0] (looked up on PATH) with the arguments args[1..] in the folder `dir`, through
+// posix_spawnp: no shell ever sees an argument, so nothing in a path can execute. Standard input
+// is /dev/null; standard output and error are collected. Waits for the program to end.
+ProcessResult run_program(const std::vector<std::string>& args, const fs::path& dir) {
+  ProcessResult r;
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) {
+    r.error = std::string("pipe: ") + std::strerror(errno);
+    return r;
+  }
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_adddup2(&fa, fds[1], 1);
+  posix_spawn_file_actions_adddup2(&fa, fds[1], 2);
+  posix_spawn_file_actions_addchdir_np(&fa, dir.c_str());
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  const int rc = ::posix_spawnp(&pid, argv[0], &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  ::close(fds[1]);
+  if (rc != 0) {
+    ::close(fds[0]);
+    r.error = "cannot run " + args[0] + " in '" + dir.string() + "': " + std::strerror(rc);
+    return r;
+  }
+  r.started = true;
+  char buf[512];
+  for (;;) {
+    const ssize_t n = ::read(fds[0], buf, sizeof buf);
+    if (n > 0) {
+      r.output.append(buf, static_cast<size_t>(n));
+    } else if (n == 0 || errno != EINTR) {
+      break;
+    }
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) {
+      r.error = std::string("waitpid: ") + std::strerror(errno);
+      return r;
+    }
+  }
+  if (WIFEXITED(status)) r.exit_status = WEXITSTATUS(status);
+  if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
+  return r;
+}
+
+}  // namespace
 
 bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series>& series) {
   const std::string base = stem.string();
@@ -135,9 +215,10 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
     cmd << "plot ";
     for (int k = 0; k < n; ++k) {
       const double off = (k - (n - 1) / 2.0) * w;
-      cmd << (k ? ", \\\n     " : "") << gp_quote(dat_name) << " index " << k << " using ($1+" << off
-          << "):2 with boxes title " << gp_quote(series[k].name) << ", " << gp_quote(dat_name)
-          << " index " << k << " using ($1+" << off << "):2:3 with yerrorbars lc rgb 'black' pt 0 notitle";
+      cmd << (k ? ", \\\n     " : "") << gp_quote(dat_name) << " index " << k << " using ($1+"
+          << off << "):2 with boxes title " << gp_quote(series[k].name) << ", "
+          << gp_quote(dat_name) << " index " << k << " using ($1+" << off
+          << "):2:3 with yerrorbars lc rgb 'black' pt 0 notitle";
     }
   } else {
     cmd << "plot ";
@@ -149,25 +230,36 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
   AtomicFile png_out(base + ".png"), svg_out(base + ".svg");
   const std::string png = png_out.tmp().filename().string();
   const std::string svg = svg_out.tmp().filename().string();
-  gp << "set terminal pngcairo noenhanced size 900,540 font 'sans,11'\nset output " << gp_quote(png) << "\n"
+  gp << "set terminal pngcairo noenhanced size 900,540 font 'sans,11'\nset output " << gp_quote(png)
+     << "\n"
      << cmd.str() << "\n"
      << "set terminal svg noenhanced size 900,540 dynamic\nset output " << gp_quote(svg) << "\n"
      << cmd.str() << "\nunset output\n";
   write_file_atomic(base + ".gp", gp.str());
-  const fs::path dir = fs::path(base).has_parent_path() ? fs::path(base).parent_path() : fs::path(".");
-  const std::string run = "cd " + gp_quote(dir.string()) + " && gnuplot " +
-                          gp_quote(fs::path(base + ".gp").filename().string()) + " 2>&1";
-  FILE* p = ::popen(run.c_str(), "r");
-  if (!p) {
-    std::fprintf(stderr, "symflow: cannot start gnuplot for %s\n", base.c_str());
+  // gnuplot runs in the figure's folder (the script names its files relative to it), from an
+  // argument vector: the path is never parsed by a shell. "./" keeps a name starting with '-'
+  // from being read as an option.
+  const fs::path dir =
+      fs::path(base).has_parent_path() ? fs::path(base).parent_path() : fs::path(".");
+  const std::string script = "./" + fs::path(base + ".gp").filename().string();
+  const ProcessResult r = run_program({"gnuplot", script}, dir);
+  if (!r.started) {
+    std::fprintf(stderr, "symflow: cannot plot %s: %s\n", base.c_str(), r.error.c_str());
     return false;
   }
-  std::string out;
-  char buf[256];
-  while (std::fgets(buf, sizeof buf, p)) out += buf;
-  const int rc = ::pclose(p);
-  if (rc != 0 || !fs::exists(png_out.tmp()) || !fs::exists(svg_out.tmp())) {
-    std::fprintf(stderr, "symflow: gnuplot failed for %s: %s\n", base.c_str(), out.c_str());
+  if (r.exit_status != 0) {
+    if (r.signal != 0) {
+      std::fprintf(stderr, "symflow: gnuplot was killed by signal %d for %s: %s\n", r.signal,
+                   base.c_str(), r.output.c_str());
+    } else {
+      std::fprintf(stderr, "symflow: gnuplot exited with status %d for %s: %s%s\n", r.exit_status,
+                   base.c_str(), r.output.c_str(), r.error.c_str());
+    }
+    return false;
+  }
+  if (!fs::exists(png_out.tmp()) || !fs::exists(svg_out.tmp())) {
+    std::fprintf(stderr, "symflow: gnuplot exited with status 0 but wrote no %s.png/.svg: %s\n",
+                 base.c_str(), r.output.c_str());
     return false;
   }
   png_out.commit();
