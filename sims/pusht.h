@@ -154,7 +154,12 @@ class PushTExpert final : public Expert {
     bool settle;  // also require a low speed
     int hold;     // minimum steps at this waypoint
   };
+  // plan() picks the next push (one seeded draw) and its world geometry with this plan's
+  // variation (five draws); build_route() turns that into waypoints (pusht_expert.cc).
+  struct Approach;
   void plan(const PushTEnv& env);
+  void build_route(const pusht::Pose& pose, const std::array<double, 2>& cog,
+                   const std::array<double, 2>& agent, const Approach& a);
   double uniform();  // in [0, 1), from the expert's own seeded stream
 
   Options opt_;

@@ -15,6 +15,7 @@
 // seeded variation's lateral parts change sign in g_r, so the mirrored episode of a seed gets the
 // mirrored noise too.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 
@@ -60,6 +61,19 @@ void PushTExpert::reset(const Env& env, uint64_t seed) {
   at_waypoint_ = 0;
   plans_ = 0;
 }
+
+// The chosen push in the world with this plan's variation: what build_route() needs.
+// (plan() keeps choosing the push and computing its geometry in one function: the compiler fuses
+// multiply-adds differently when the push's fields cross a function boundary, which changes the
+// last bits of the waypoints, and of every collected demonstration with them.)
+struct PushTExpert::Approach {
+  double q[2];      // standoff point before the contact
+  double end[2];    // end of the push
+  double w[2];      // entry point on the travel circle (with lateral jitter)
+  int hold;         // steps held at the push end
+  double radius;    // travel circle radius, px
+  double arc_step;  // rad per control step along the circle
+};
 
 void PushTExpert::plan(const PushTEnv& env) {
   ++plans_;
@@ -134,6 +148,14 @@ void PushTExpert::plan(const PushTEnv& env) {
   const double perp[2] = {c, s};
   double w[2] = {a0[0] - dir[0] * t + perp[0] * lateral, a0[1] - dir[1] * t + perp[1] * lateral};
 
+  build_route(pose, cog, agent,
+              Approach{{q[0], q[1]}, {end[0], end[1]}, {w[0], w[1]}, hold, radius, arc_step});
+}
+
+// The waypoints to the push: back off from a contact, around the travel circle if the straight
+// way is blocked, in along the push line, push, hold.
+void PushTExpert::build_route(const Pose& pose, const std::array<double, 2>& cog,
+                              const std::array<double, 2>& agent, const Approach& a) {
   auto clampf = [](double x) { return std::clamp(x, -kActionLimit, kActionLimit); };
   route_.clear();
   next_ = 0;
@@ -151,27 +173,27 @@ void PushTExpert::plan(const PushTEnv& env) {
     p[1] += dy / r * 15.0;
     add(p[0], p[1], 8.0, false, 1);
   }
-  if (segment_distance_to_t(pose, p[0], p[1], w[0], w[1]) < clear) {
+  if (segment_distance_to_t(pose, p[0], p[1], a.w[0], a.w[1]) < clear) {
     // Blocked: out to the circle, along it, to the entry point.
     const double dx = p[0] - cog[0], dy = p[1] - cog[1];
     double phi = std::atan2(dy, dx);
-    const double phi1 = std::atan2(w[1] - cog[1], w[0] - cog[0]);
+    const double phi1 = std::atan2(a.w[1] - cog[1], a.w[0] - cog[0]);
     const double dphi = wrap(phi1 - phi);
     // PD tracking of a target moving at angular speed Ω shrinks the circle by ω²/(ω²+Ω²),
     // ω = sqrt(kp) = 10 rad/s: command a larger radius.
-    const double om = arc_step / (kSubsteps * kDt);
-    const double rcmd = radius * (kKp + om * om) / kKp;
-    if (std::hypot(dx, dy) < radius - 2.0)
-      add(cog[0] + radius * std::cos(phi), cog[1] + radius * std::sin(phi), 12.0, false, 1);
-    const int steps = static_cast<int>(std::ceil(std::abs(dphi) / arc_step));
+    const double om = a.arc_step / (kSubsteps * kDt);
+    const double rcmd = a.radius * (kKp + om * om) / kKp;
+    if (std::hypot(dx, dy) < a.radius - 2.0)
+      add(cog[0] + a.radius * std::cos(phi), cog[1] + a.radius * std::sin(phi), 12.0, false, 1);
+    const int steps = static_cast<int>(std::ceil(std::abs(dphi) / a.arc_step));
     for (int k = 1; k <= steps; ++k) {
       phi += dphi / steps;
       add(cog[0] + rcmd * std::cos(phi), cog[1] + rcmd * std::sin(phi), 1e9, false, 1);
     }
   }
-  add(w[0], w[1], 10.0, false, 1);
-  add(q[0], q[1], 1.5, true, 1);
-  add(end[0], end[1], 0.3, true, hold);
+  add(a.w[0], a.w[1], 10.0, false, 1);
+  add(a.q[0], a.q[1], 1.5, true, 1);
+  add(a.end[0], a.end[1], 0.3, true, a.hold);
 }
 
 void PushTExpert::act(const Env& env_base, double* action) {

@@ -84,19 +84,36 @@ void WholeBodyController::set_targets(const HandTarget& left, const HandTarget& 
   target_[1] = right;
 }
 
-void WholeBodyController::update(double dt, double* ctrl) {
+// One update()'s problem, built step by step.
+struct WholeBodyController::Step {
   using Mat = Eigen::Matrix<double, 12, kIkJoints>;
   using Sq = Eigen::Matrix<double, kIkJoints, kIkJoints>;
   using Vec = Eigen::Matrix<double, kIkJoints, 1>;
+  Mat J;                           // position rows, then rotation rows (times rot_weight), per hand
+  Eigen::Matrix<double, 12, 1> e;  // pose errors capped to the speed limits
+  double emax = 0;  // largest uncapped pose error of the two hands (m, + 0.1 m per rad)
+  Vec d, post;      // damping diagonal; posture step towards the nominal posture
+  double base_gain = 0;
+  Vec dq;  // the joint step
+};
 
+void WholeBodyController::update(double dt, double* ctrl) {
+  Step s;
+  linearize_hands(dt, s);
+  add_damping_and_posture(dt, s);
+  solve_within_limits(s);
+  integrate(dt, s, ctrl);
+}
+
+void WholeBodyController::linearize_hands(double dt, Step& s) {
   // Forward kinematics of the desired configuration on the kinematics-only copy.
   for (int i = 0; i < kRobotJoints; ++i) kin_->qpos[i] = q_des_[i];
   mj_kinematics(m_, kin_);
   mj_comPos(m_, kin_);
 
-  Mat J;
-  Eigen::Matrix<double, 12, 1> e;
-  double emax = 0;  // largest uncapped pose error of the two hands (m, + 0.1 m per rad)
+  Step::Mat& J = s.J;
+  Eigen::Matrix<double, 12, 1>& e = s.e;
+  double emax = 0;
   double* jp = jac_.data();
   double* jr = jac_.data() + 3 * m_->nv;
   for (int h = 0; h < 2; ++h) {
@@ -126,32 +143,43 @@ void WholeBodyController::update(double dt, double* ctrl) {
       e(6 * h + 3 + r) = opt_.rot_weight * sw * w[r];
     }
   }
+  s.emax = emax;
+}
 
+void WholeBodyController::add_damping_and_posture(double dt, Step& s) const {
   // Damping with the cost on base motion; the posture step, towards the nominal arm posture
   // and lift, is projected onto the (damped) null space of the task:
   //   dq = A⁻¹ Jᵀ e + (p - A⁻¹ Jᵀ J p),  A = JᵀJ + D,  p = β dt (q_nom - q_des).
-  Vec d = Vec::Constant(opt_.damping), post = Vec::Zero();
-  d(0) += opt_.base_cost, d(1) += opt_.base_cost, d(2) += opt_.base_yaw_cost;
+  s.d = Step::Vec::Constant(opt_.damping);
+  s.post = Step::Vec::Zero();
+  s.d(0) += opt_.base_cost, s.d(1) += opt_.base_cost, s.d(2) += opt_.base_yaw_cost;
   const auto& nom = opt_.nominal_arm;
   for (int k = 3; k < kIkJoints; ++k) {
     const double qn = k == 3 ? opt_.nominal_lift : nom[(k - 4) % 7];
-    post(k) = opt_.posture_gain * dt * (qn - q_des_[ik_joint(k)]);
+    s.post(k) = opt_.posture_gain * dt * (qn - q_des_[ik_joint(k)]);
   }
   // The base joins in only while a hand target is out of the arms' reach (the pose error of
   // q_des above base_deadband). Without this, any residual error (a joint limit, an
   // infeasible orientation) would move the base a little every control step and, as the
   // targets are given in the base frame, it would creep forever.
-  double base_gain = std::clamp((emax - opt_.base_deadband) / opt_.base_deadband, 0.0, 1.0);
-  if (!opt_.base_enabled) base_gain = 0;
-  J.leftCols<3>() *= base_gain;
+  s.base_gain = std::clamp((s.emax - opt_.base_deadband) / opt_.base_deadband, 0.0, 1.0);
+  if (!opt_.base_enabled) s.base_gain = 0;
+  s.J.leftCols<3>() *= s.base_gain;
+}
 
+void WholeBodyController::solve_within_limits(Step& s) const {
+  using Mat = Step::Mat;
+  using Sq = Step::Sq;
+  using Vec = Step::Vec;
+  const Mat& J = s.J;
   // Solve, then fix joints that would cross a limit at the limit and solve again (twice).
   std::array<bool, kIkJoints> fixed{};
-  Vec dq = Vec::Zero();
+  Vec& dq = s.dq;
+  dq = Vec::Zero();
   for (int pass = 0; pass < 3; ++pass) {
     Mat Jf = J;
-    Eigen::Matrix<double, 12, 1> ef = e;
-    Vec p = post;
+    Eigen::Matrix<double, 12, 1> ef = s.e;
+    Vec p = s.post;
     for (int k = 0; k < kIkJoints; ++k)
       if (fixed[k]) {
         ef -= J.col(k) * dq(k);
@@ -159,21 +187,21 @@ void WholeBodyController::update(double dt, double* ctrl) {
         p(k) = 0;
       }
     Sq A = Jf.transpose() * Jf;
-    A.diagonal() += d;
+    A.diagonal() += s.d;
     Vec sol = A.ldlt().solve(Jf.transpose() * ef);
     // The posture step is projected with the base columns removed, so that it never moves
     // the base (a posture the task cannot reach would otherwise make the base creep).
     Mat Ja = Jf;
     Ja.leftCols<3>().setZero();
     Sq Aa = Ja.transpose() * Ja;
-    Aa.diagonal() += d;
+    Aa.diagonal() += s.d;
     sol += p - Aa.ldlt().solve(Ja.transpose() * (Ja * p));
     bool changed = false;
     for (int k = 0; k < kIkJoints; ++k) {
       if (fixed[k]) continue;
       dq(k) = sol(k);
       const int j = ik_joint(k);
-      if (k < 3) dq(k) *= base_gain;
+      if (k < 3) dq(k) *= s.base_gain;
       if (m_->jnt_limited[j]) {
         const double lo = m_->jnt_range[2 * j], hi = m_->jnt_range[2 * j + 1];
         if (q_des_[j] + dq(k) > hi) dq(k) = hi - q_des_[j], fixed[k] = true, changed = true;
@@ -182,13 +210,16 @@ void WholeBodyController::update(double dt, double* ctrl) {
     }
     if (!changed) break;
   }
+}
+
+void WholeBodyController::integrate(double dt, const Step& s, double* ctrl) {
   // Speed caps per joint, then integrate.
   for (int k = 0; k < kIkJoints; ++k) {
     const double cap = k < 2
                            ? opt_.max_base_speed * dt
                            : (k == 2 ? 0.5 * opt_.max_joint_speed * dt : opt_.max_joint_speed * dt);
     const int j = ik_joint(k);
-    q_des_[j] += std::clamp(dq(k), -cap, cap);
+    q_des_[j] += std::clamp(s.dq(k), -cap, cap);
     if (m_->jnt_limited[j])
       q_des_[j] = std::clamp(q_des_[j], m_->jnt_range[2 * j], m_->jnt_range[2 * j + 1]);
   }

@@ -93,6 +93,18 @@ class WholeBodyController {
   double last_pos_error(int hand) const { return last_err_[hand]; }
 
  private:
+  // update() in named steps, on one Step (controller.cc: the Jacobians, errors and solution):
+  struct Step;
+  // Forward kinematics of q_des; the hands' Jacobian rows and pose errors (capped to the speed
+  // limits); last_err_.
+  void linearize_hands(double dt, Step& s);
+  // The damping (with the cost on base motion), the posture step and the base gain.
+  void add_damping_and_posture(double dt, Step& s) const;
+  // The damped least-squares step, joints that would cross a limit fixed there (up to 3 passes).
+  void solve_within_limits(Step& s) const;
+  // Speed caps, q_des += dq, the finger targets; writes ctrl.
+  void integrate(double dt, const Step& s, double* ctrl);
+
   const mjModel* m_;
   mjData* kin_;  // kinematics-only copy (qpos = q_des)
   ControllerOptions opt_;
