@@ -2,8 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
 #include <sstream>
+
+#include "common/rng.h"
 
 namespace symflow::ad {
 
@@ -52,7 +53,7 @@ GradCheckResult gradcheck(const LossFn& loss, const std::vector<Param<double>*>&
   std::vector<Tensor<double>> analytic;
   for (Param<double>* p : params) analytic.push_back(p->grad);
   double worst_ratio = -1;
-  std::mt19937_64 rng(o.seed);
+  symflow::Rng rng(o.seed);
   for (std::size_t k = 0; k < params.size(); ++k) {
     Param<double>& p = *params[k];
     const int64_t n = p.value.numel();
@@ -66,9 +67,8 @@ GradCheckResult gradcheck(const LossFn& loss, const std::vector<Param<double>*>&
     } else {
       entries.push_back(0);
       entries.push_back(n - 1);
-      std::uniform_int_distribution<int64_t> pick(0, n - 1);
       while (static_cast<int64_t>(entries.size()) < o.max_entries_per_param)
-        entries.push_back(pick(rng));
+        entries.push_back(static_cast<int64_t>(symflow::uniform_int(rng, uint64_t(n))));
     }
     for (int64_t e : entries) {
       const double x0 = p.value[e];
@@ -106,9 +106,8 @@ GradCheckResult gradcheck(const LossFn& loss, const std::vector<Param<double>*>&
 
 template <class T>
 void randomize(Tensor<T>& t, uint64_t seed, double lo, double hi) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(lo, hi);
-  for (int64_t e = 0; e < t.numel(); ++e) t[e] = static_cast<T>(u(rng));
+  symflow::Rng rng(seed);
+  for (int64_t e = 0; e < t.numel(); ++e) t[e] = static_cast<T>(symflow::uniform(rng, lo, hi));
 }
 template void randomize<float>(Tensor<float>&, uint64_t, double, double);
 template void randomize<double>(Tensor<double>&, uint64_t, double, double);

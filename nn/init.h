@@ -1,29 +1,20 @@
-// Seeded initialisers. The generator is std::mt19937_64 (its output sequence is fixed by the C++
-// standard), and the uniform and normal draws are computed here rather than with
-// std::*_distribution (whose algorithms differ between standard libraries), so the same seed
-// gives the same weights on every platform.
+// Seeded initialisers. Draws come from the portable generator of common/rng.h (std::mt19937_64
+// with the uniform and normal draws computed by hand rather than with std::*_distribution, whose
+// algorithms differ between standard libraries), so the same seed gives the same weights on every
+// platform. nn::Rng, nn::uniform01 and nn::standard_normal are those of common/rng.h.
 #pragma once
 
 #include <cmath>
 #include <cstdint>
-#include <random>
 
 #include "autodiff/tensor.h"
+#include "common/rng.h"
 
 namespace symflow::nn {
 
-using Rng = std::mt19937_64;
-
-// A double in [0, 1) from the top 53 bits of one draw.
-inline double uniform01(Rng& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
-
-// A standard normal draw (Box-Muller on two uniform draws; the second value is discarded so
-// each call consumes exactly two draws).
-inline double standard_normal(Rng& rng) {
-  const double u1 = 1.0 - uniform01(rng);  // (0, 1]: log is finite
-  const double u2 = uniform01(rng);
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
-}
+using symflow::Rng;
+using symflow::standard_normal;
+using symflow::uniform01;
 
 template <class T>
 void init_uniform(ad::Tensor<T>& t, double lo, double hi, Rng& rng) {
