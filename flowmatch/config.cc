@@ -115,6 +115,13 @@ void TrainConfig::validate() const {
                           std::to_string(2 * heads) +
                           ") for etransformer (hidden regular^(tf_width / 2), split over heads)");
   }
+  // symaug mirrors the normalised training pairs, equivreg compares v(g x) with g v(x) and
+  // equivnet builds g into the network, all with the reflection as a signed permutation of the
+  // normalised coordinates; that holds only for statistics symmetrised over the reflection.
+  if (!norm_symmetric && method != Method::kBaseline)
+    bad("norm_symmetric", std::string("false is not allowed with method ") + method_name(method) +
+                              ": the reflection is a signed permutation only in symmetric "
+                              "normalised coordinates (use norm_symmetric = true, or baseline)");
   if (time_sampling != "uniform" && time_sampling != "beta")
     bad("time_sampling", "'" + time_sampling + "', expected uniform or beta");
   if (integration_steps < 1) bad("integration_steps", "must be >= 1");

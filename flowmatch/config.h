@@ -83,7 +83,7 @@ struct TrainConfig {
 
   // ---- data ---------------------------------------------------------------------------------
   NormKind norm = NormKind::kMinMax;
-  bool norm_symmetric = true;   // statistics consistent with the reflection (all methods)
+  bool norm_symmetric = true;   // statistics consistent with the reflection (false: baseline only)
   double val_fraction = 0.1;    // episodes held out for validation loss
   bool only_successful = true;  // train on the expert's successful episodes only
 

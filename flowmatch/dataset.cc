@@ -66,6 +66,20 @@ class QuietH5Errors {
   throw std::runtime_error(file + ": " + field + ": " + why);
 }
 
+// The first non-finite element of a (rows x cols) row-major matrix as "element (t, i) is not
+// finite (nan)", or "" when every element is finite. One check for the loader and validate().
+std::string non_finite_message(const std::vector<float>& v, int cols,
+                               const std::vector<std::string>& names) {
+  for (size_t k = 0; k < v.size(); ++k) {
+    if (std::isfinite(v[k])) continue;
+    const size_t col = k % size_t(cols);
+    std::string where = std::to_string(k / size_t(cols)) + ", " + std::to_string(col);
+    if (col < names.size()) where += " '" + names[col] + "'";
+    return "element (" + where + ") is not finite (" + (std::isnan(v[k]) ? "nan" : "inf") + ")";
+  }
+  return "";
+}
+
 H5Handle check(hid_t id, H5Handle::Closer closer, const std::string& file, const std::string& field,
                const char* what) {
   if (id < 0) fail(file, field, what);
@@ -228,8 +242,10 @@ struct Reader {
     }
     return p;
   }
-  std::vector<float> matrix(hid_t loc, const std::string& field, const char* name, int cols,
-                            int* rows_out) {
+  // A (T x cols) float dataset; `names` name the columns in error messages.
+  std::vector<float> matrix(hid_t loc, const std::string& field, const char* name,
+                            const std::vector<std::string>& names, int* rows_out) {
+    const int cols = int(names.size());
     htri_t e = H5Lexists(loc, name, H5P_DEFAULT);
     if (e <= 0) fail(file, field, "dataset is missing");
     H5Handle d =
@@ -249,11 +265,8 @@ struct Reader {
     if (!v.empty() &&
         H5Dread(d.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
       fail(file, field, "cannot read dataset");
-    for (size_t i = 0; i < v.size(); ++i)
-      if (!std::isfinite(v[i]))
-        fail(file, field,
-             "element (" + std::to_string(i / cols) + ", " + std::to_string(i % cols) +
-                 ") is not finite");
+    const std::string non_finite = non_finite_message(v, cols, names);
+    if (!non_finite.empty()) fail(file, field, non_finite);
     *rows_out = int(dims[0]);
     return v;
   }
@@ -290,7 +303,8 @@ void DemoDataset::validate(const std::string& what) const {
   act_reflection.validate(what + ": act_reflection");
   for (size_t i = 0; i < episodes.size(); ++i) {
     const Episode& e = episodes[i];
-    std::string f = "episode " + std::to_string(i);
+    std::string f = "episode " + std::to_string(i) + " (seed " + std::to_string(e.seed) + ", " +
+                    sims::config_name(e.config) + ")";
     if (e.length < 1) bad(f, "is empty");
     if (e.obs.size() != size_t(e.length) * obs_dim())
       bad(f + " obs", "has " + std::to_string(e.obs.size()) + " values, expected " +
@@ -298,6 +312,12 @@ void DemoDataset::validate(const std::string& what) const {
     if (e.actions.size() != size_t(e.length) * act_dim())
       bad(f + " actions", "has " + std::to_string(e.actions.size()) + " values, expected " +
                               std::to_string(e.length) + " x " + std::to_string(act_dim()));
+    // The same test the file loader applies: a NaN or Inf would only surface later as a
+    // diverged loss or NaN normaliser statistics.
+    const std::string bad_obs = non_finite_message(e.obs, obs_dim(), obs_names);
+    if (!bad_obs.empty()) bad(f + " obs", bad_obs);
+    const std::string bad_act = non_finite_message(e.actions, act_dim(), act_names);
+    if (!bad_act.empty()) bad(f + " actions", bad_act);
   }
 }
 
@@ -307,8 +327,8 @@ void write_dataset(const DemoDataset& ds, const std::string& path) {
   AtomicFile out(path);  // a failed write leaves no half-written file behind
   Writer w{path};
   {
-    H5Handle f = check(H5Fcreate(out.tmp().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
-                       path, "/", "cannot create the file (is the folder writable?)");
+    H5Handle f = check(H5Fcreate(out.tmp().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+                       H5Fclose, path, "/", "cannot create the file (is the folder writable?)");
     hid_t root = f.get();
     w.attr_string(root, "format", kFormatName);
     w.attr_array<int32_t>(root, "format_version", H5T_STD_I32LE, H5T_NATIVE_INT32, {kFormatVersion},
@@ -386,8 +406,8 @@ DemoDataset load_dataset(const std::string& path) {
                        "cannot open group");
     Episode e;
     int rows_obs = 0, rows_act = 0;
-    e.obs = r.matrix(g.get(), where + "/obs", "obs", ds.obs_dim(), &rows_obs);
-    e.actions = r.matrix(g.get(), where + "/actions", "actions", ds.act_dim(), &rows_act);
+    e.obs = r.matrix(g.get(), where + "/obs", "obs", ds.obs_names, &rows_obs);
+    e.actions = r.matrix(g.get(), where + "/actions", "actions", ds.act_names, &rows_act);
     if (rows_obs != rows_act)
       fail(path, where + "/actions",
            "has " + std::to_string(rows_act) + " rows but obs has " + std::to_string(rows_obs));

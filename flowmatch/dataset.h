@@ -50,7 +50,9 @@ struct DemoDataset {
   int64_t total_steps() const;
   // Fraction of episodes whose success flag is set (0 for an empty dataset).
   double success_rate() const;
-  // Checks sizes and representations; throws std::invalid_argument naming `what` and the field.
+  // Checks sizes, representations and that every observation and action is finite (the test
+  // load_dataset() applies to a file, for data built in memory); throws std::invalid_argument
+  // naming `what`, the field and, for a non-finite value, the episode, step and dimension.
   void validate(const std::string& what) const;
 };
 

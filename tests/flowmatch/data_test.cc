@@ -5,6 +5,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -13,6 +14,7 @@
 #include "flowmatch/normalizer.h"
 #include "flowmatch/toy_env.h"
 #include "flowmatch/windows.h"
+#include "tests/support/scratch.h"
 
 namespace fm = symflow::fm;
 namespace eq = symflow::eq;
@@ -20,11 +22,8 @@ using symflow::sims::Config;
 
 namespace {
 
-std::string temp_path(const std::string& name) {
-  return (std::filesystem::temp_directory_path() /
-          ("symflow_fm_" + std::to_string(::getpid()) + "_" + name))
-      .string();
-}
+// A file name in this process's own scratch folder (unique per run).
+std::string temp_path(const std::string& name) { return symflow::test::scratch_path(name); }
 
 fm::DemoDataset small_dataset() {
   fm::DemoDataset ds;
@@ -144,6 +143,55 @@ TEST(Dataset, LoaderNamesTheMissingOrMalformedField) {
   EXPECT_NE(msg.find("obs_sign"), std::string::npos) << msg;
 
   EXPECT_NE(load_error(temp_path("does_not_exist.h5")).find("does not exist"), std::string::npos);
+  std::filesystem::remove(path);
+}
+
+// Demonstrations built in memory get the finiteness test the file loader applies (one check
+// function for both): validate() and write_dataset() refuse a NaN or Inf naming the episode, the
+// field, the step and the dimension, and write no file.
+TEST(Dataset, NonFiniteValuesAreRefusedInMemoryAndInFiles) {
+  auto validate_error = [](const fm::DemoDataset& ds) -> std::string {
+    try {
+      ds.validate("demos");
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  fm::DemoDataset ds = small_dataset();
+  EXPECT_EQ(validate_error(ds), "");
+  ds.episodes[1].obs[2 * 3 + 1] = std::numeric_limits<float>::quiet_NaN();  // step 2, dim "b"
+  std::string msg = validate_error(ds);
+  EXPECT_NE(
+      msg.find("demos: episode 1 (seed 1001, g_r) obs: element (2, 1 'b') is not finite (nan)"),
+      std::string::npos)
+      << msg;
+  const std::string path = temp_path("non_finite.h5");
+  EXPECT_THROW(fm::write_dataset(ds, path), std::invalid_argument);
+  EXPECT_FALSE(std::filesystem::exists(path));
+  for (const auto& f : std::filesystem::directory_iterator(symflow::test::scratch_dir()))
+    EXPECT_EQ(f.path().filename().string().find("non_finite"), std::string::npos) << f.path();
+
+  ds = small_dataset();
+  ds.episodes[2].actions[5 * 2 + 0] = -std::numeric_limits<float>::infinity();  // step 5, "l"
+  msg = validate_error(ds);
+  EXPECT_NE(msg.find("episode 2 (seed 1002, e) actions: element (5, 0 'l') is not finite (inf)"),
+            std::string::npos)
+      << msg;
+
+  // The same words from the loader, with the file and the HDF5 path.
+  fm::write_dataset(small_dataset(), path);
+  edit_file(path, [](hid_t f) {
+    hid_t d = H5Dopen2(f, "/data/demo_0/actions", H5P_DEFAULT);
+    std::vector<float> v(4 * 2, 0.0f);
+    v[3 * 2 + 1] = std::numeric_limits<float>::quiet_NaN();
+    H5Dwrite(d, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Dclose(d);
+  });
+  msg = load_error(path);
+  EXPECT_NE(msg.find(path + ": /data/demo_0/actions: element (3, 1 'r') is not finite (nan)"),
+            std::string::npos)
+      << msg;
   std::filesystem::remove(path);
 }
 
