@@ -21,6 +21,8 @@
 #include "flowmatch/toy_env.h"
 #include "flowmatch/trainer.h"
 #include "nn/checkpoint.h"
+#include "nn/safetensors.h"
+#include "tests/support/scratch.h"
 
 namespace fm = symflow::fm;
 namespace ad = symflow::ad;
@@ -28,11 +30,11 @@ namespace eq = symflow::eq;
 
 namespace {
 
+// A run folder in this process's own scratch folder (unique per run), not yet existing.
 std::string temp_dir(const std::string& name) {
-  auto p = std::filesystem::temp_directory_path() /
-           ("symflow_fm_" + std::to_string(::getpid()) + "_" + name);
+  const std::string p = symflow::test::scratch_path(name);
   std::filesystem::remove_all(p);
-  return p.string();
+  return p;
 }
 
 // ---- the toy problem ----------------------------------------------------------------------------
@@ -255,28 +257,47 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   EXPECT_EQ(r1.steps, 17);
   fm::TrainResult r2 = fm::train(c, ds, b, quiet);  // resumes from step 17
   EXPECT_EQ(r2.steps, 40);
-  // Bit-identical weights, EMA weights and optimiser state.
-  fm::Policy pa = fm::Policy::load(a), pb = fm::Policy::load(b);
-  auto wa = const_cast<fm::VelocityField&>(*pa.model().field).parameters();
-  auto wb = const_cast<fm::VelocityField&>(*pb.model().field).parameters();
-  ASSERT_EQ(wa.size(), wb.size());
-  for (size_t i = 0; i < wa.size(); ++i)
-    for (int64_t j = 0; j < wa[i]->value.numel(); ++j)
-      ASSERT_EQ(wa[i]->value[j], wb[i]->value[j]) << wa[i]->name << "[" << j << "]";
-  // A resumed run is not vacuous: the weights moved away from the initial ones.
-  fm::PolicyModel fresh;
+  // Bit-identical raw weights, Adam's first and second moments and EMA weights: the whole
+  // training state in the two checkpoints, tensor by tensor (the EMA alone could hide a
+  // difference, e.g. a resumed run that restarts Adam's moments from zero).
+  const symflow::nn::SafeTensors ca = symflow::nn::SafeTensors::load(a + "/checkpoint.safetensors");
+  const symflow::nn::SafeTensors cb = symflow::nn::SafeTensors::load(b + "/checkpoint.safetensors");
+  fm::PolicyModel fresh;  // the initial weights of the same config
   fresh.config = c;
   fresh.obs_names = ds.obs_names;
   fresh.act_names = ds.act_names;
   fresh.obs_reflection = ds.obs_reflection;
   fresh.act_reflection = ds.act_reflection;
   fresh.build_field();
-  auto w0 = fresh.field->parameters();
-  double moved = 0;
-  for (size_t i = 0; i < w0.size(); ++i)
-    for (int64_t j = 0; j < w0[i]->value.numel(); ++j)
-      moved += std::abs(w0[i]->value[j] - wa[i]->value[j]);
+  const auto w0 = fresh.field->parameters();
+  ASSERT_GT(w0.size(), 0u);
+  EXPECT_EQ(ca.names(), cb.names());
+  EXPECT_EQ(ca.size(), 4 * w0.size()) << "model., optimizer. (2 moments) and ema. per parameter";
+  double moved = 0, first_moment = 0, second_moment = 0;
+  for (const auto* w : w0) {
+    for (const std::string name : {"model." + w->name, "optimizer." + w->name + ".exp_avg",
+                                   "optimizer." + w->name + ".exp_avg_sq", "ema." + w->name}) {
+      ASSERT_TRUE(ca.contains(name) && cb.contains(name)) << name;
+      const ad::Tensor<float> ta = ca.get<float>(name), tb = cb.get<float>(name);
+      ASSERT_EQ(ta.numel(), w->value.numel()) << name;
+      ASSERT_EQ(tb.numel(), w->value.numel()) << name;
+      for (int64_t j = 0; j < ta.numel(); ++j) ASSERT_EQ(ta[j], tb[j]) << name << "[" << j << "]";
+      for (int64_t j = 0; j < ta.numel(); ++j) {
+        if (name.rfind("model.", 0) == 0) moved += std::abs(ta[j] - w->value[j]);
+        if (name.size() > 8 && name.compare(name.size() - 8, 8, ".exp_avg") == 0)
+          first_moment += std::abs(ta[j]);
+        if (name.size() > 11 && name.compare(name.size() - 11, 11, ".exp_avg_sq") == 0)
+          second_moment += ta[j];
+      }
+    }
+  }
+  for (const char* key : {"optimizer.step", "optimizer.lr", "ema.num_updates", "step"})
+    EXPECT_EQ(ca.meta(key), cb.meta(key)) << key;
+  EXPECT_EQ(cb.meta("optimizer.step"), "40");
+  // Not vacuous: the weights moved away from the initial ones and both moments are non-zero.
   EXPECT_GT(moved, 1e-3);
+  EXPECT_GT(first_moment, 0.0);
+  EXPECT_GT(second_moment, 0.0);
   // Resuming with another configuration is refused, naming the field.
   fm::TrainConfig other = c;
   other.lr = 1e-2;
@@ -425,22 +446,59 @@ TEST(Policy, RecedingHorizonAndRunFolderOnToyReach) {
   std::printf("[toy_reach smoke symaug] success e %.2f, score %.3f\n", r1.success_rate,
               r1.mean_score);
 
-  // Receding horizon: a new chunk every T_a = 4 steps. Observations that change only after the
-  // chunk boundary cannot change the queued actions.
-  fm::Policy p = fm::Policy::load(dir);
-  p.reset(2, 3);
-  double obs[8] = {0.0, 0.0, 0.5, 0.5, 0.0, 0.0, -0.5, 0.5}, act[4];
-  std::vector<double> first;
-  for (int t = 0; t < 4; ++t) {
-    p.act(obs, act);
-    if (t == 0) first.assign(act, act + 4);
-    obs[0] += 0.05;  // the observation changes; queued actions do not
+  // Receding horizon (T_p = 8, T_a = 4), two environments: at t = 0 a chunk is sampled from the
+  // padded history, and t = 0..3 play its first T_a actions, whatever the observations do
+  // meanwhile; at t = 4 the next chunk is sampled from the then current history.
+  const int d_act = 2, n_env = 2;
+  auto rollout = [&](bool move) {
+    fm::Policy p = fm::Policy::load(dir);
+    p.reset(n_env, 3);
+    double obs[8] = {0.0, 0.0, 0.5, 0.5, 0.0, 0.0, -0.5, 0.5};
+    std::vector<std::vector<double>> acts;
+    for (int t = 0; t < 5; ++t) {
+      std::vector<double> a(n_env * d_act);
+      p.act(obs, a.data());
+      acts.push_back(a);
+      if (move) obs[0] += 0.05, obs[5] -= 0.05;  // both environments' observations change
+    }
+    return acts;
+  };
+  const auto moving = rollout(true), still = rollout(false);
+  // The chunk of t = 0, sampled directly: history = the first observation twice (H = 2), noise
+  // = each environment's first draw.
+  fm::Policy r = fm::Policy::load(dir);
+  ASSERT_EQ(r.model().config.obs_horizon, 2);
+  ASSERT_EQ(r.obs_dim(), 4);
+  ASSERT_EQ(r.act_dim(), d_act);
+  r.reset(n_env, 3);
+  const float o0[8] = {0.0f, 0.0f, 0.5f, 0.5f, 0.0f, 0.0f, -0.5f, 0.5f};
+  std::vector<float> hist, a0(n_env * 8 * d_act), chunk(n_env * 8 * d_act);
+  for (int b = 0; b < n_env; ++b)
+    for (int h = 0; h < 2; ++h) hist.insert(hist.end(), o0 + 4 * b, o0 + 4 * b + 4);
+  for (int b = 0; b < n_env; ++b) r.draw_noise(b, &a0[b * 8 * d_act]);
+  r.sample(hist.data(), a0.data(), chunk.data(), n_env);
+  for (int t = 0; t < 4; ++t)
+    for (int b = 0; b < n_env; ++b)
+      for (int i = 0; i < d_act; ++i) {
+        const double queued = double(chunk[(b * 8 + t) * d_act + i]);
+        EXPECT_EQ(moving[t][b * d_act + i], queued) << "t " << t << " env " << b << " dim " << i;
+        EXPECT_EQ(still[t][b * d_act + i], queued) << "t " << t << " env " << b << " dim " << i;
+      }
+  // The queue held the chunk's actions in order, not one action repeated.
+  EXPECT_NE(moving[1], moving[0]);
+  EXPECT_NE(moving[3], moving[2]);
+  // t = 4 starts a new chunk: it sees the moved observations (so differs from the still run),
+  // and it is not the old chunk's action 4 (T_a = 4 actions queued, not T_p = 8).
+  for (int b = 0; b < n_env; ++b) {
+    auto env_action = [&](const std::vector<double>& a) {
+      return std::vector<double>(a.begin() + b * d_act, a.begin() + (b + 1) * d_act);
+    };
+    const std::vector<double> old_chunk_next(chunk.begin() + (b * 8 + 4) * d_act,
+                                             chunk.begin() + (b * 8 + 5) * d_act);
+    EXPECT_NE(env_action(moving[4]), env_action(still[4])) << "env " << b;
+    EXPECT_NE(env_action(moving[4]), old_chunk_next) << "env " << b;
+    EXPECT_NE(env_action(still[4]), old_chunk_next) << "env " << b;
   }
-  fm::Policy q = fm::Policy::load(dir);
-  q.reset(2, 3);
-  double obs0[8] = {0.0, 0.0, 0.5, 0.5, 0.0, 0.0, -0.5, 0.5}, act0[4];
-  q.act(obs0, act0);
-  for (int i = 0; i < 4; ++i) EXPECT_EQ(first[i], act0[i]);  // same seed, same first chunk
 }
 
 #ifdef SYMFLOW_FM_HAVE_EMLP
