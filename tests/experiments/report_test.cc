@@ -6,6 +6,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "tests/support/scratch.h"
+
 namespace fs = std::filesystem;
 using namespace symflow::exp;
 
@@ -25,7 +27,7 @@ TEST(Report, SpreadIsMeanAndSampleStd) {
 }
 
 TEST(Report, TableWritesMarkdownCsvJson) {
-  fs::path dir = fs::temp_directory_path() / "symflow_report_test";
+  fs::path dir = symflow::test::scratch_path("report_test");
   fs::remove_all(dir);
   Table t{{"method", "e, success"}, {{"baseline", "0.5"}, {"sym\"aug", "0.7"}}};
   t.write(dir / "table");
@@ -42,7 +44,7 @@ TEST(Report, TableWritesMarkdownCsvJson) {
 }
 
 TEST(Report, PlotWritesPngAndSvg) {
-  fs::path dir = fs::temp_directory_path() / "symflow_plot_test";
+  fs::path dir = symflow::test::scratch_path("plot_test");
   fs::remove_all(dir);
   FigureSpec spec;
   spec.title = "t";

@@ -21,6 +21,7 @@
 #include "flowmatch/toy_env.h"
 #include "flowmatch/trainer.h"
 #include "flowmatch/velocity.h"
+#include "tests/support/scratch.h"
 
 namespace fm = symflow::fm;
 namespace ad = symflow::ad;
@@ -37,11 +38,11 @@ struct OneThread {
   ~OneThread() { omp_set_num_threads(saved); }
 };
 
+// A run folder in this process's own scratch folder (unique per run), not yet existing.
 std::string temp_dir(const std::string& name) {
-  auto p = std::filesystem::temp_directory_path() /
-           ("symflow_fmtf_" + std::to_string(::getpid()) + "_" + name);
+  const std::string p = symflow::test::scratch_path(name);
   std::filesystem::remove_all(p);
-  return p.string();
+  return p;
 }
 
 // A non-trivial reflection of one step: d_obs = 4 (two swapped pairs, the lateral entry negated

@@ -10,6 +10,8 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "tests/support/scratch.h"
+
 namespace symflow::nn {
 namespace {
 
@@ -17,9 +19,8 @@ namespace fs = std::filesystem;
 using ad::Param;
 using ad::Tensor;
 
-std::string temp_path(const std::string& name) {
-  return (fs::path(::testing::TempDir()) / ("symflow_nn_" + name)).string();
-}
+// A file name in this process's own scratch folder (unique per run).
+std::string temp_path(const std::string& name) { return test::scratch_path(name); }
 
 std::string read_file(const std::string& path) {
   std::ifstream f(path, std::ios::binary);

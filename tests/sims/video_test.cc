@@ -12,6 +12,7 @@
 #include <fstream>
 
 #include "sims/pusht.h"
+#include "tests/support/scratch.h"
 
 namespace symflow::sims {
 namespace {
@@ -31,9 +32,8 @@ Image solid(int w, int h, uint8_t r, uint8_t g, uint8_t b) {
   return im;
 }
 
-fs::path temp_file(const std::string& name) {
-  return fs::temp_directory_path() / ("symflow_video_test_" + name);
-}
+// A file name in this process's own scratch folder (unique per run).
+fs::path temp_file(const std::string& name) { return test::scratch_path(name); }
 
 TEST(Video, PaletteIsNearest) {
   uint8_t c[3];
