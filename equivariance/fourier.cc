@@ -117,6 +117,19 @@ FourierBasis::FourierBasis(const Representation& rep) : rep_(rep) {
     Pf_ = row_major_float(P_);
   }
   ones_.assign(n, 1);
+  Fingerprint f;
+  f.add("symflow-fourier-basis-v1").add(n).add(num_irreps());
+  for (int i = 0; i < num_irreps(); ++i) f.add(dims_[i]).add(mult_[i]).add(offset_[i]);
+  // The entries that round to non-zero, with their positions (zeros are implied by the count).
+  int64_t nnz = 0;
+  for (int c = 0; c < n; ++c)
+    for (int r = 0; r < n; ++r) {
+      const int64_t q = Fingerprint::quantize(P_(r, c), kBasisFingerprintQuantum);
+      if (q == 0) continue;
+      f.add(int64_t(c) * n + r).add(q);
+      ++nnz;
+    }
+  fingerprint_ = f.add(nnz).hex();
 }
 
 template <>

@@ -18,13 +18,19 @@
 #include <Eigen/Dense>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "autodiff/ops.h"
 #include "autodiff/tape.h"
+#include "common/fingerprint.h"
 #include "equivariance/representation.h"
 
 namespace symflow::eq {
+
+// Basis entries are fingerprinted rounded to this quantum: coarser than the rounding noise of the
+// construction (~1e-15), finer than any change that would matter to a float32 network.
+inline constexpr double kBasisFingerprintQuantum = 1e-6;
 
 class FourierBasis {
  public:
@@ -44,6 +50,10 @@ class FourierBasis {
   // True for regular^m (structured change of basis), copies() = m.
   bool is_regular_multiple() const { return regular_copies_ > 0; }
   int copies() const { return regular_copies_; }
+  // 16 hex digits identifying the basis: dim, the (irrep dim, multiplicity, offset) layout and
+  // the entries of P rounded to kBasisFingerprintQuantum (their positions and values). Two bases
+  // with the same fingerprint give equivariant layers the same function for the same parameters.
+  const std::string& fingerprint() const { return fingerprint_; }
 
   // x (..., dim) in original coordinates -> (..., dim) in Fourier coordinates, and back.
   template <class T>
@@ -69,6 +79,7 @@ class FourierBasis {
   Representation rep_;
   std::vector<int> mult_, dims_, offset_;
   Eigen::MatrixXd P_;
+  std::string fingerprint_;
   // Structured path (regular^m): per-copy change of basis Qr (|G| x |G|, columns in per-copy
   // isotypic order) and the permutation between the per-copy and the Fourier layouts.
   int regular_copies_ = 0;

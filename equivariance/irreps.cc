@@ -4,10 +4,11 @@
 #include <cmath>
 #include <map>
 #include <mutex>
-#include <random>
+#include <numeric>
 #include <stdexcept>
+#include <string>
 
-#include "equivariance/commutant.h"
+#include "common/rng.h"
 
 namespace symflow::eq {
 namespace {
@@ -39,20 +40,113 @@ bool is_irreducible_signature(double e, double fs, IrrepType* type) {
   return false;
 }
 
-// Orthonormal basis of End_G(D) whose first element is I / sqrt(d).
-std::vector<Eigen::MatrixXd> endomorphism_basis(const Representation& D) {
-  const int d = D.dim();
-  Eigen::MatrixXd N = dense_commutant_nullspace(D, D);  // d*d x e, orthonormal columns
-  std::vector<Eigen::MatrixXd> basis;
-  Eigen::MatrixXd eye = Eigen::MatrixXd::Identity(d, d) / std::sqrt(double(d));
-  Eigen::VectorXd id = Eigen::Map<const Eigen::VectorXd>(eye.data(), d * d);
-  std::vector<Eigen::VectorXd> cols{id};
-  for (Eigen::Index k = 0; k < N.cols() && static_cast<Eigen::Index>(cols.size()) < N.cols(); ++k) {
-    Eigen::VectorXd v = N.col(k);
-    for (const auto& c : cols) v -= c.dot(v) * c;
-    for (const auto& c : cols) v -= c.dot(v) * c;  // twice for stability
-    if (v.norm() > 1e-6) cols.push_back(v / v.norm());
+// Pivoted block Gram-Schmidt over an ordered list of candidates: the canonical way every basis
+// of this file is chosen, so that it depends on the candidates' order and values only, not on the
+// choices of an eigensolver or of random draws.
+//
+// Each candidate is an n x d block whose part orthogonal to the blocks accepted so far always
+// satisfies R^T R = c I (d = 1 vectors, or intertwiners D -> rho); its size is c = |R|_F^2 / d.
+// Repeatedly the largest remaining candidate is accepted (of those within a relative 1e-9 of the
+// largest, the first: exact ties, which signed permutations produce everywhere, are broken by
+// position, never by rounding), orthogonalised again against the accepted blocks, normalised,
+// and removed from every other candidate. `fixed` blocks (orthonormal) are removed first and not
+// returned. Returns `count` orthonormal blocks in candidate order (not acceptance order), and in
+// *rest the largest c left over (0 when every candidate was used). Throws, naming `who`, if
+// fewer than `count` candidates are independent.
+std::vector<Eigen::MatrixXd> pivoted_gram_schmidt(std::vector<Eigen::MatrixXd> cand,
+                                                  const std::vector<Eigen::MatrixXd>& fixed,
+                                                  int count, const std::string& who,
+                                                  double* rest = nullptr) {
+  const size_t nc = cand.size();
+  const Eigen::Index d = nc ? cand[0].cols() : 1;
+  auto size_of = [d](const Eigen::MatrixXd& R) { return R.squaredNorm() / double(d); };
+  auto remove = [](Eigen::MatrixXd& R, const Eigen::MatrixXd& U) { R -= U * (U.transpose() * R); };
+  std::vector<double> c(nc);
+  double scale = 0;
+  for (size_t k = 0; k < nc; ++k) {
+    scale = std::max(scale, size_of(cand[k]));
+    for (const Eigen::MatrixXd& U : fixed) remove(cand[k], U);
+    c[k] = size_of(cand[k]);
   }
+  const double negligible = 1e-20 * std::max(scale, 1e-300);
+  const double independent = 1e-10 * scale;
+  std::vector<char> live(nc);
+  for (size_t k = 0; k < nc; ++k) live[k] = c[k] > negligible;
+  std::vector<std::pair<size_t, Eigen::MatrixXd>> accepted;
+  for (int step = 0; step < count; ++step) {
+    double best = 0;
+    for (size_t k = 0; k < nc; ++k)
+      if (live[k]) best = std::max(best, c[k]);
+    if (!(best > independent))
+      throw std::runtime_error(who + ": found " + std::to_string(step) + " of " +
+                               std::to_string(count) + " independent basis elements");
+    size_t pick = 0;
+    while (!(live[pick] && c[pick] >= best * (1.0 - 1e-9))) ++pick;
+    Eigen::MatrixXd U = std::move(cand[pick]);
+    live[pick] = 0;
+    for (const Eigen::MatrixXd& F : fixed) remove(U, F);
+    for (const auto& a : accepted) remove(U, a.second);
+    U /= std::sqrt(size_of(U));
+    for (size_t k = 0; k < nc; ++k) {
+      if (!live[k]) continue;
+      remove(cand[k], U);
+      c[k] = size_of(cand[k]);
+      live[k] = c[k] > negligible;
+    }
+    accepted.emplace_back(pick, std::move(U));
+  }
+  if (rest) {
+    *rest = 0;
+    for (size_t k = 0; k < nc; ++k)
+      if (live[k]) *rest = std::max(*rest, c[k]);
+  }
+  std::sort(accepted.begin(), accepted.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<Eigen::MatrixXd> out;
+  for (auto& a : accepted) out.push_back(std::move(a.second));
+  return out;
+}
+
+// The canonical orthonormal basis of the column span of Q (orthonormal columns): pivoted
+// Gram-Schmidt of the projections P e_j (P = Q Q^T, which does not depend on the basis Q the
+// eigensolver happened to return) of the unit vectors in index order.
+Eigen::MatrixXd canonical_span_basis(const Eigen::MatrixXd& Q, const std::string& who) {
+  const Eigen::MatrixXd P = Q * Q.transpose();
+  std::vector<Eigen::MatrixXd> cand;
+  for (Eigen::Index j = 0; j < P.cols(); ++j) cand.push_back(P.col(j));
+  std::vector<Eigen::MatrixXd> cols = pivoted_gram_schmidt(std::move(cand), {}, int(Q.cols()), who);
+  Eigen::MatrixXd B(Q.rows(), Q.cols());
+  for (size_t k = 0; k < cols.size(); ++k) B.col(Eigen::Index(k)) = cols[k];
+  return B;
+}
+
+// Orthonormal (Frobenius) basis of End_G(D), e elements, whose first element is I / sqrt(d): the
+// group averages (1/|G|) sum_g D(g) E_rs D(g)^T of the unit matrices E_rs (column-major order),
+// which span End_G(D), made orthonormal by pivoted Gram-Schmidt after I / sqrt(d). Throws if
+// End_G(D) does not have dimension e.
+std::vector<Eigen::MatrixXd> endomorphism_basis(const Representation& D, int e) {
+  const int d = D.dim();
+  const int n = D.group()->order();
+  const std::string who = "irreps of " + D.group()->name() + ": End_G(" + D.name() + ")";
+  std::vector<Eigen::MatrixXd> cand(size_t(d) * d, Eigen::MatrixXd::Zero(d * d, 1));
+  for (int g = 0; g < n; ++g) {
+    const Eigen::MatrixXd Dg = D.matrix(g);
+    for (int s = 0; s < d; ++s)
+      for (int r = 0; r < d; ++r) {
+        // D(g) E_rs D(g)^T = D(g)[:, r] D(g)[:, s]^T, vectorised column-major.
+        const Eigen::MatrixXd A = Dg.col(r) * Dg.col(s).transpose() / double(n);
+        cand[size_t(s) * d + r] += Eigen::Map<const Eigen::VectorXd>(A.data(), d * d);
+      }
+  }
+  const Eigen::MatrixXd eye = Eigen::MatrixXd::Identity(d, d) / std::sqrt(double(d));
+  const Eigen::MatrixXd id = Eigen::Map<const Eigen::VectorXd>(eye.data(), d * d);
+  double rest = 0;
+  std::vector<Eigen::MatrixXd> cols =
+      pivoted_gram_schmidt(std::move(cand), {id}, e - 1, who, &rest);
+  if (rest > 1e-10)
+    throw std::runtime_error(who + " has dimension above " + std::to_string(e) +
+                             ", the characters say " + std::to_string(e));
+  std::vector<Eigen::MatrixXd> basis{eye};
   for (const auto& c : cols) basis.push_back(Eigen::Map<const Eigen::MatrixXd>(c.data(), d, d));
   return basis;
 }
@@ -64,11 +158,11 @@ std::shared_ptr<const IrrepSet> compute_irreps(const GroupPtr& gp) {
   std::vector<Eigen::MatrixXd> R(n);
   for (int g = 0; g < n; ++g) R[g] = reg.matrix(g);
   for (int attempt = 0; attempt < 20; ++attempt) {
-    std::mt19937_64 rng(0x5eed1234u + attempt);
-    std::normal_distribution<double> nd;
+    // A generic symmetric M from the portable generator: the same draws on every platform.
+    Rng rng(0x5eed1234u + attempt);
     Eigen::MatrixXd M(n, n);
     for (int i = 0; i < n; ++i)
-      for (int j = 0; j <= i; ++j) M(i, j) = M(j, i) = nd(rng);
+      for (int j = 0; j <= i; ++j) M(i, j) = M(j, i) = standard_normal(rng);
     Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
     for (int g = 0; g < n; ++g) A += R[g] * M * R[g].transpose();
     A /= n;
@@ -87,7 +181,10 @@ std::shared_ptr<const IrrepSet> compute_irreps(const GroupPtr& gp) {
     std::vector<Irrep> found;
     std::vector<Eigen::VectorXd> chars;
     for (auto [start, len] : clusters) {
-      Eigen::MatrixXd Q = es.eigenvectors().middleCols(start, len);
+      // The eigenspace's canonical basis, not the eigensolver's (any rotation of it, and of any
+      // sign): the irrep's matrices D(g) = Q^T R(g) Q depend on that basis.
+      Eigen::MatrixXd Q =
+          canonical_span_basis(es.eigenvectors().middleCols(start, len), "irreps of " + G.name());
       Eigen::VectorXd chi(n);
       for (int g = 0; g < n; ++g) chi[g] = (Q.transpose() * R[g] * Q).trace();
       auto [e, fs] = character_invariants(G, chi);
@@ -135,12 +232,7 @@ std::shared_ptr<const IrrepSet> compute_irreps(const GroupPtr& gp) {
     for (size_t k = 0; k < idx.size(); ++k) {
       Irrep ir = std::move(found[idx[k]]);
       ir.rep = ir.rep.renamed("irrep" + std::to_string(k));
-      ir.endo_basis = endomorphism_basis(ir.rep);
-      if (static_cast<int>(ir.endo_basis.size()) != ir.endo_dim)
-        throw std::runtime_error("irreps of " + G.name() + ": irrep " + std::to_string(k) +
-                                 " has an endomorphism algebra of dimension " +
-                                 std::to_string(ir.endo_basis.size()) + ", characters say " +
-                                 std::to_string(ir.endo_dim));
+      ir.endo_basis = endomorphism_basis(ir.rep, ir.endo_dim);
       set->irreps.push_back(std::move(ir));
     }
     return set;
@@ -206,44 +298,34 @@ const IsotypicDecomposition& isotypic_decomposition(const Representation& rho) {
   const int n = rho.dim();
   dec->Q = Eigen::MatrixXd::Zero(n, n);
   int col = 0;
-  std::mt19937_64 rng(0x150f1c);
-  std::normal_distribution<double> nd;
   for (size_t i = 0; i < irs.size(); ++i) {
     dec->offset.push_back(col);
     const Irrep& ir = irs[i];
     const int d = ir.dim();
-    const int start = col;
-    for (int k = 0; k < dec->multiplicity[i]; ++k) {
-      bool done = false;
-      for (int attempt = 0; attempt < 10 && !done; ++attempt) {
-        // T = (1/|G|) sum_g rho(g) X D(g)^T intertwines D -> rho; deflating by the copies found
-        // so far keeps it an intertwiner (their span is invariant) with an orthogonal image.
-        Eigen::MatrixXd X(n, d);
-        for (Eigen::Index t = 0; t < X.size(); ++t) X.data()[t] = nd(rng);
-        Eigen::MatrixXd T = Eigen::MatrixXd::Zero(n, d);
-        for (int g = 0; g < G.order(); ++g) T += rho.apply(g, X) * ir.rep.matrix(g).transpose();
-        T /= G.order();
-        if (col > start) {
-          auto U = dec->Q.middleCols(start, col - start);
-          T -= U * (U.transpose() * T);
-          T -= U * (U.transpose() * T);
-        }
-        // T^T T is a symmetric element of End_G(D), hence c I.
-        Eigen::MatrixXd TT = T.transpose() * T;
-        double c = TT.trace() / d;
-        if (c < 1e-6) continue;
-        if ((TT - c * Eigen::MatrixXd::Identity(d, d)).cwiseAbs().maxCoeff() > 1e-8 * c)
-          throw std::runtime_error("isotypic_decomposition of '" + rho.name() +
-                                   "': intertwiner for " + ir.rep.name() +
-                                   " is not a scaled isometry");
-        dec->Q.middleCols(col, d) = T / std::sqrt(c);
-        col += d;
-        done = true;
-      }
-      if (!done)
+    const int m = dec->multiplicity[i];
+    if (m == 0) continue;
+    // Candidates, in a fixed order: the intertwiners D -> rho that the group average
+    // T = (1/|G|) sum_g rho(g) X D(g)^T makes of X = e_j e_r^T (j = 0..n-1, r = 0..d-1), i.e.
+    // T[:, s] = (1/|G|) sum_g rho(g)[:, j] D(g)[s, r]. They span every copy of D in rho; pivoted
+    // Gram-Schmidt picks m orthogonal copies without random draws or eigensolvers, so the copies
+    // (their signs included) are fixed by rho alone.
+    std::vector<Eigen::MatrixXd> cand(size_t(n) * d, Eigen::MatrixXd::Zero(n, d));
+    for (int g = 0; g < G.order(); ++g) {
+      const Eigen::MatrixXd Rg = rho.matrix(g);
+      const Eigen::MatrixXd Dg = ir.rep.matrix(g) / double(G.order());
+      for (int j = 0; j < n; ++j)
+        for (int r = 0; r < d; ++r) cand[size_t(j) * d + r] += Rg.col(j) * Dg.col(r).transpose();
+    }
+    const std::vector<Eigen::MatrixXd> copies = pivoted_gram_schmidt(
+        std::move(cand), {}, m, "isotypic_decomposition of '" + rho.name() + "', " + ir.rep.name());
+    for (const Eigen::MatrixXd& U : copies) {
+      // U^T U = I for an isometric intertwiner (the copies are orthonormal blocks).
+      if ((U.transpose() * U - Eigen::MatrixXd::Identity(d, d)).cwiseAbs().maxCoeff() > 1e-8)
         throw std::runtime_error("isotypic_decomposition of '" + rho.name() +
-                                 "': could not find copy " + std::to_string(k) + " of " +
-                                 ir.rep.name());
+                                 "': intertwiner for " + ir.rep.name() +
+                                 " is not a scaled isometry");
+      dec->Q.middleCols(col, d) = U;
+      col += d;
     }
   }
   if (col != n)

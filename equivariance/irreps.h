@@ -9,6 +9,21 @@
 // (1, 0, -2 respectively); the pair (e, fs) tells an irreducible subspace from an accidental
 // merge of two copies. Eigenspaces with the same character are the same irrep; one representative
 // of each class is kept.
+//
+// Every basis here is canonical, so that the equivariant layers' bases (and with them what a
+// checkpoint's coefficients mean) are the same on every standard library, Eigen version and
+// instruction set, to rounding:
+//  - M is drawn from the portable generator of common/rng.h (no std::*_distribution);
+//  - an irrep's basis is not the eigensolver's basis of its eigenspace (any rotation or sign of
+//    it) but pivoted Gram-Schmidt of the eigenspace's projections of e_0, e_1, ... in order;
+//    one-dimensional irreps are stored as exact +-1;
+//  - End_G(D) is spanned by I / sqrt(d) and then pivoted Gram-Schmidt of the group averages of
+//    the unit matrices E_rs in order (no nullspace solver);
+//  - the copies of the isotypic decomposition are pivoted Gram-Schmidt of the group averages of
+//    X = e_j e_r^T in order (no random X): for a signed permutation of C2 they are the sparse
+//    vectors (e_j +- e_p(j)) / sqrt 2 and e_j.
+// Pivoted Gram-Schmidt takes the largest remaining candidate and breaks exact ties by position,
+// so rounding differences cannot change a choice.
 #pragma once
 
 #include <Eigen/Dense>
@@ -42,7 +57,8 @@ const std::vector<Irrep>& irreps(const GroupPtr& g);
 // rho = Q (⊕_i I_{m_i} ⊗ D_i) Q^T: an orthogonal change of basis and the multiplicity of each
 // irrep. Columns of Q: irrep i occupies [offset[i], offset[i] + m_i d_i); copy k of irrep i is
 // columns offset[i] + k d_i + (0..d_i-1), and Q^T rho(g) Q restricted to it equals D_i(g) exactly
-// (to rounding), with D_i the canonical matrices of irreps(g)[i].rep.
+// (to rounding), with D_i the canonical matrices of irreps(g)[i].rep. The copies are chosen by
+// pivoted Gram-Schmidt (see above) and stored in the order of the candidate each came from.
 struct IsotypicDecomposition {
   Eigen::MatrixXd Q;              // dim x dim, orthogonal
   std::vector<int> multiplicity;  // m_i, one per irrep of the group

@@ -389,4 +389,22 @@ template class EMultiHeadAttention<double>;
 template class ETransformerEncoder<float>;
 template class ETransformerEncoder<double>;
 
+// ---- Basis fingerprints -------------------------------------------------------------------
+
+template <class T>
+std::string ELinear<T>::basis_fingerprint() const {
+  Fingerprint f;
+  f.add("symflow-elinear-basis-v1").add(in_->fingerprint()).add(out_->fingerprint());
+  const auto& irs = irreps(in_->rep().group());
+  for (const Block& b : blocks_) {
+    f.add(b.irrep).add(b.d).add(b.e).add(b.m_in).add(b.m_out);
+    for (const Eigen::MatrixXd& F : irs[b.irrep].endo_basis)
+      for (Eigen::Index k = 0; k < F.size(); ++k)
+        f.add_quantized(F.data()[k], kBasisFingerprintQuantum);
+  }
+  return f.hex();
+}
+template std::string ELinear<float>::basis_fingerprint() const;
+template std::string ELinear<double>::basis_fingerprint() const;
+
 }  // namespace symflow::eq

@@ -76,6 +76,12 @@ class ELinear : public nn::UnaryModule<T> {
   std::string who_;                        // for error messages
   std::vector<ad::Var<T>> outs_;           // per-irrep outputs of forward(), reused
   Eigen::MatrixXd fourier_weight() const;  // out.dim x in.dim in Fourier coordinates
+
+ public:
+  // 16 hex digits identifying what turns the coefficients into a function: the fingerprints of
+  // in_basis() and out_basis() and every block's irrep, sizes and endomorphism basis (rounded to
+  // kBasisFingerprintQuantum). Checkpoints store it (equivariance/basis_fingerprint.h).
+  std::string basis_fingerprint() const;
 };
 
 // A pointwise activation on Fourier features of a permutation representation.

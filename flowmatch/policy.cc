@@ -6,6 +6,7 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "equivariance/basis_fingerprint.h"
 #include "flowmatch/sampler.h"
 #include "nn/checkpoint.h"
 
@@ -96,7 +97,8 @@ Policy Policy::load(const std::string& run_dir) {
   std::shared_ptr<PolicyModel> m = PolicyModel::from_json(j, cfg_path);
   nn::ParamList<float> params = m->field->parameters();
   nn::EMA<float> ema(params);
-  nn::load_checkpoint<float>(ckpt_path, params, nullptr, &ema);
+  const nn::Metadata meta = nn::load_checkpoint<float>(ckpt_path, params, nullptr, &ema);
+  eq::check_basis_fingerprints(*m->field, meta, ckpt_path);
   ema.copy_to(params);
   return Policy(std::move(m));
 }

@@ -14,6 +14,7 @@
 
 #include "autodiff/ops.h"
 #include "common/atomic_file.h"
+#include "equivariance/basis_fingerprint.h"
 #include "nn/checkpoint.h"
 #include "nn/init.h"
 
@@ -273,9 +274,10 @@ void Trainer::save(const std::string& run_dir) {
   fs::create_directories(run_dir);
   nlohmann::json j = model_->to_json();
   write_file_atomic((fs::path(run_dir) / "config.json").string(), j.dump(2) + "\n");
+  nn::Metadata meta{{"step", std::to_string(step_)}, {"config", j.dump()}};
+  eq::add_basis_fingerprints(*model_->field, meta);
   nn::save_checkpoint<float>((fs::path(run_dir) / "checkpoint.safetensors").string(), params_,
-                             opt_.get(), ema_.get(),
-                             {{"step", std::to_string(step_)}, {"config", j.dump()}});
+                             opt_.get(), ema_.get(), meta);
 }
 
 void Trainer::load(const std::string& run_dir) {
@@ -298,8 +300,9 @@ void Trainer::load(const std::string& run_dir) {
                                detail + "; use a new run folder");
     }
   }
-  nn::Metadata meta = nn::load_checkpoint<float>(
-      (fs::path(run_dir) / "checkpoint.safetensors").string(), params_, opt_.get(), ema_.get());
+  const std::string ckpt = (fs::path(run_dir) / "checkpoint.safetensors").string();
+  nn::Metadata meta = nn::load_checkpoint<float>(ckpt, params_, opt_.get(), ema_.get());
+  eq::check_basis_fingerprints(*model_->field, meta, ckpt);
   step_ = std::stoll(meta.at("step"));
 }
 

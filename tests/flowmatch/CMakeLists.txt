@@ -5,6 +5,7 @@ if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/learning_test
 endif()
 if(SYMFLOW_FM_HAVE_LEARNING)
   symflow_test(flowmatch_output_test SOURCES output_test.cc LIBS flowmatch TIMEOUT 120)
+  symflow_test(flowmatch_fingerprint_test SOURCES fingerprint_test.cc LIBS flowmatch TIMEOUT 120)
   symflow_test(flowmatch_inputs_test SOURCES inputs_test.cc LIBS flowmatch TIMEOUT 60)
 endif()
 if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/transformer_test.cc)
