@@ -3,6 +3,7 @@
 
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -15,6 +16,9 @@ namespace symflow::fm {
 namespace {
 
 constexpr int kFormatVersion = 1;
+// Largest observation or action dataset read (values; 4 GiB as float32): above, a file is
+// refused before anything is allocated. Keeps every row count within int.
+constexpr int64_t kMaxDatasetValues = int64_t(1) << 30;
 constexpr const char* kFormatName = "symflow-demos";
 
 // Closes an HDF5 identifier with the right function when it goes out of scope.
@@ -155,6 +159,8 @@ struct Reader {
     int rank = H5Sget_simple_extent_ndims(space.get());
     if (rank < 0 || rank > 1)
       fail(file, field, "expected a scalar or 1-D attribute, got rank " + std::to_string(rank));
+    if (H5Sget_simple_extent_type(space.get()) == H5S_NULL)
+      fail(file, field, "has no value (a null dataspace)");
     hssize_t n = H5Sget_simple_extent_npoints(space.get());
     return n < 0 ? 0 : hsize_t(n);
   }
@@ -231,15 +237,29 @@ struct Reader {
            "has " + std::to_string(sign.size()) + " entries, expected " + std::to_string(n));
     eq::SignedPerm p;
     for (int i = 0; i < n; ++i) {
-      p.perm.push_back(int(perm[i]));
+      // Range first: int(4294967297) would be a valid index 1.
+      p.perm.push_back(perm[i] >= 0 && perm[i] < n ? int(perm[i]) : -1);  // validate() reports -1
       p.sign.push_back(int8_t(sign[i]));
       if (sign[i] != 1 && sign[i] != -1) p.sign.back() = 0;  // validate() reports it
     }
+    const std::string field = "/" + prefix + "_perm, /" + prefix + "_sign";
+    for (int i = 0; i < n; ++i)
+      if (p.perm[i] < 0)
+        fail(file, field,
+             "entry " + std::to_string(i) + " has source index " + std::to_string(perm[i]) +
+                 ", not a permutation of 0.." + std::to_string(n - 1));
     try {
-      p.validate("/" + prefix + "_perm, /" + prefix + "_sign");
+      p.validate(field);
     } catch (const std::invalid_argument& e) {
       throw std::runtime_error(file + ": " + e.what());
     }
+    // g_r is a reflection: applied twice it is the identity (every method relies on it).
+    const eq::SignedPerm twice = p.compose(p);
+    for (int i = 0; i < n; ++i)
+      if (twice.perm[i] != i || twice.sign[i] != 1)
+        fail(file, field,
+             "is not an involution (g_r applied twice sends entry " + std::to_string(i) + " to " +
+                 (twice.sign[i] < 0 ? "-" : "") + "entry " + std::to_string(twice.perm[i]) + ")");
     return p;
   }
   // A (T x cols) float dataset; `names` name the columns in error messages.
@@ -261,6 +281,21 @@ struct Reader {
       fail(file, field,
            "has shape (" + std::to_string(dims[0]) + ", " + std::to_string(dims[1]) +
                "), expected (T, " + std::to_string(cols) + ")");
+    // Before allocating: the extent must be plausible and, unless the data are compressed,
+    // stored in the file (a chunked dataset can declare 2^44 rows that were never written).
+    if (dims[0] > hsize_t(kMaxDatasetValues) / std::max<hsize_t>(dims[1], 1))
+      fail(file, field,
+           "has shape (" + std::to_string(dims[0]) + ", " + std::to_string(dims[1]) +
+               "): more than " + std::to_string(kMaxDatasetValues) + " values");
+    const hsize_t needed = dims[0] * dims[1] * H5Tget_size(ftype.get());
+    H5Handle dcpl(H5Dget_create_plist(d.get()), H5Pclose);
+    const bool filtered = dcpl.ok() && H5Pget_nfilters(dcpl.get()) > 0;
+    const hsize_t stored = H5Dget_storage_size(d.get());
+    if (!filtered && stored < needed)
+      fail(file, field,
+           "has shape (" + std::to_string(dims[0]) + ", " + std::to_string(dims[1]) +
+               ") but stores only " + std::to_string(stored) + " of its " + std::to_string(needed) +
+               " bytes (never written?)");
     std::vector<float> v(dims[0] * dims[1]);
     if (!v.empty() &&
         H5Dread(d.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
