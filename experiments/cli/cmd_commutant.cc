@@ -30,62 +30,116 @@ struct CommutantArgs {
   int max_order = eq::Group::kDefaultMaxOrder;
 };
 
+// A JSON value's type for error messages: "a string", "the number 5", ...
+std::string describe(const json& v) {
+  if (v.is_number() || v.is_boolean()) return std::string("the ") + v.type_name() + " " + v.dump();
+  if (v.is_null()) return "null";
+  const std::string t = v.type_name();
+  return (t[0] == 'a' || t[0] == 'o' ? "an " : "a ") + t;
+}
+
+// `v` as T, or an error naming the field (`where`) and what was expected.
+template <class T>
+T as(const json& v, const std::string& where, const char* expected) {
+  try {
+    return v.get<T>();
+  } catch (const json::exception&) {
+    throw std::invalid_argument(where + ": expected " + expected + ", got " + describe(v));
+  }
+}
+
+// The member `key` of object `j` (which must exist).
+const json& member(const json& j, const char* key, const std::string& where) {
+  if (!j.is_object())
+    throw std::invalid_argument(where + ": expected an object, got " + describe(j));
+  if (!j.contains(key)) throw std::invalid_argument(where + "." + key + ": missing");
+  return j.at(key);
+}
+
+// A list of square matrices [[row, ...], ...], every row of the same length.
+std::vector<Eigen::MatrixXd> matrices_from_json(const json& list, const std::string& where) {
+  if (!list.is_array() || list.empty())
+    throw std::invalid_argument(where + ": expected a non-empty list of matrices, got " +
+                                describe(list));
+  std::vector<Eigen::MatrixXd> mats;
+  for (size_t k = 0; k < list.size(); ++k) {
+    const std::string w = where + "[" + std::to_string(k) + "]";
+    const auto rows =
+        as<std::vector<std::vector<double>>>(list[k], w, "a matrix (rows of numbers)");
+    if (rows.empty() || rows.size() != rows[0].size())
+      throw std::invalid_argument(w + ": expected a non-empty square matrix, got " +
+                                  std::to_string(rows.size()) + " rows of " +
+                                  std::to_string(rows.empty() ? 0 : rows[0].size()));
+    Eigen::MatrixXd M(rows.size(), rows.size());
+    for (size_t r = 0; r < rows.size(); ++r) {
+      if (rows[r].size() != rows.size())
+        throw std::invalid_argument(w + ": ragged rows (row " + std::to_string(r) + " has " +
+                                    std::to_string(rows[r].size()) + " entries, row 0 has " +
+                                    std::to_string(rows.size()) + ")");
+      for (size_t c = 0; c < rows[r].size(); ++c) M(r, c) = rows[r][c];
+    }
+    mats.push_back(M);
+  }
+  return mats;
+}
+
 eq::GroupPtr group_from_json(const json& g, int max_order, const std::string& where) {
+  const std::string w = where + ": group";
   if (g.is_string()) return eq::group_by_name(g.get<std::string>());
-  if (!g.is_object()) throw std::invalid_argument(where + ".group: expected a name or an object");
-  const std::string name = g.value("name", std::string("G"));
+  if (!g.is_object())
+    throw std::invalid_argument(w + ": expected a name or an object, got " + describe(g));
+  const std::string name =
+      g.contains("name") ? as<std::string>(g.at("name"), w + ".name", "a string") : "G";
   if (g.contains("permutations"))
     return eq::Group::from_permutations(
-        name, g.at("permutations").get<std::vector<std::vector<int>>>(), max_order);
-  if (g.contains("matrices")) {
-    std::vector<Eigen::MatrixXd> mats;
-    for (const auto& m : g.at("matrices")) {
-      auto rows = m.get<std::vector<std::vector<double>>>();
-      Eigen::MatrixXd M(rows.size(), rows.empty() ? 0 : rows[0].size());
-      for (size_t r = 0; r < rows.size(); ++r) {
-        if (rows[r].size() != static_cast<size_t>(M.cols()))
-          throw std::invalid_argument(where + ".group.matrices: ragged rows");
-        for (size_t c = 0; c < rows[r].size(); ++c) M(r, c) = rows[r][c];
-      }
-      mats.push_back(M);
-    }
-    return eq::Group::from_matrices(name, mats, max_order);
-  }
-  throw std::invalid_argument(where + ".group: needs \"permutations\" or \"matrices\"");
+        name,
+        as<std::vector<std::vector<int>>>(g.at("permutations"), w + ".permutations",
+                                          "a list of permutations (lists of integers)"),
+        max_order);
+  if (g.contains("matrices"))
+    return eq::Group::from_matrices(name, matrices_from_json(g.at("matrices"), w + ".matrices"),
+                                    max_order);
+  throw std::invalid_argument(w + ": needs \"permutations\" or \"matrices\"");
 }
 
 // "reps": {"obs": {"signed_perms": [{"perm": [...], "sign": [...]}, ...]}, "R": {"matrices": ...}}
 std::map<std::string, eq::Representation> reps_from_json(const eq::GroupPtr& G, const json& reps,
                                                          const std::string& where) {
+  if (!reps.is_object())
+    throw std::invalid_argument(where + ": reps: expected an object, got " + describe(reps));
   std::map<std::string, eq::Representation> named;
   for (auto it = reps.begin(); it != reps.end(); ++it) {
-    const std::string w = where + ".reps." + it.key();
+    const std::string w = where + ": reps." + it.key();
     const json& r = it.value();
-    if (r.contains("signed_perms")) {
+    if (r.is_object() && r.contains("signed_perms")) {
+      const json& list = r.at("signed_perms");
+      if (!list.is_array())
+        throw std::invalid_argument(w + ".signed_perms: expected a list, got " + describe(list));
       std::vector<eq::SignedPerm> gens;
-      for (const auto& sp : r.at("signed_perms")) {
+      for (size_t k = 0; k < list.size(); ++k) {
+        const std::string wk = w + ".signed_perms[" + std::to_string(k) + "]";
         eq::SignedPerm p;
-        p.perm = sp.at("perm").get<std::vector<int>>();
-        for (int s : sp.value("sign", std::vector<int>(p.perm.size(), 1)))
-          p.sign.push_back(static_cast<int8_t>(s));
+        p.perm =
+            as<std::vector<int>>(member(list[k], "perm", wk), wk + ".perm", "a list of integers");
+        const std::vector<int> sign =
+            list[k].contains("sign")
+                ? as<std::vector<int>>(list[k].at("sign"), wk + ".sign", "a list of +1/-1")
+                : std::vector<int>(p.perm.size(), 1);
+        for (int sg : sign) p.sign.push_back(static_cast<int8_t>(sg == 1 || sg == -1 ? sg : 0));
+        p.validate(wk);
         gens.push_back(p);
       }
       named.emplace(it.key(), eq::signed_permutation(G, gens, it.key()));
-    } else if (r.contains("matrices")) {
-      std::vector<Eigen::MatrixXd> mats;
-      for (const auto& m : r.at("matrices")) {
-        auto rows = m.get<std::vector<std::vector<double>>>();
-        Eigen::MatrixXd M(rows.size(), rows.empty() ? 0 : rows[0].size());
-        for (size_t a = 0; a < rows.size(); ++a)
-          for (size_t b = 0; b < rows[a].size(); ++b) M(a, b) = rows[a][b];
-        mats.push_back(M);
-      }
-      named.emplace(it.key(), eq::Representation::from_generators(G, mats, it.key()));
+    } else if (r.is_object() && r.contains("matrices")) {
+      named.emplace(it.key(),
+                    eq::Representation::from_generators(
+                        G, matrices_from_json(r.at("matrices"), w + ".matrices"), it.key()));
     } else if (r.is_string()) {
       named.emplace(it.key(),
                     eq::parse_representation(G, r.get<std::string>(), named).renamed(it.key()));
     } else {
-      throw std::invalid_argument(w + ": needs \"signed_perms\", \"matrices\" or a string");
+      throw std::invalid_argument(w + ": needs \"signed_perms\", \"matrices\" or a string, got " +
+                                  describe(r));
     }
   }
   return named;
@@ -104,12 +158,18 @@ void run(const CommutantArgs& a) {
     } catch (const std::exception& e) {
       throw std::runtime_error(a.json_path + ": " + e.what());
     }
+    if (!j.is_object())
+      throw std::invalid_argument(a.json_path + ": expected a JSON object, got " + describe(j));
     if (!j.contains("group")) throw std::invalid_argument(a.json_path + ": missing \"group\"");
     G = group_from_json(j.at("group"), a.max_order, a.json_path);
     if (j.contains("reps")) named = reps_from_json(G, j.at("reps"), a.json_path);
-    if (in.empty()) in = j.value("in", std::string());
-    if (out.empty()) out = j.value("out", std::string());
-    if (a.method == "auto" && j.contains("method")) method = j.at("method").get<std::string>();
+    auto text = [&](const char* key) {
+      return j.contains(key) ? as<std::string>(j.at(key), a.json_path + ": " + key, "a string")
+                             : std::string();
+    };
+    if (in.empty()) in = text("in");
+    if (out.empty()) out = text("out");
+    if (a.method == "auto" && j.contains("method")) method = text("method");
   } else {
     if (a.group.empty()) throw std::invalid_argument("commutant: give --group or --json");
     G = eq::group_by_name(a.group);

@@ -1,6 +1,7 @@
 // `symflow render`: roll out a task's scripted expert and write PREFIX.gif (animated) and
 // PREFIX.png (a strip of evenly spaced frames). Works for every task in the registry; each task
 // draws itself through Env::render.
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <stdexcept>
@@ -29,6 +30,21 @@ struct RenderArgs {
 };
 
 void run_render(const RenderArgs& a) {
+  // Every option is checked before the rollout, so a bad one costs nothing and never leaves a
+  // GIF without its PNG.
+  if (a.size < 16 || a.size > 2048)
+    throw std::invalid_argument("render --size " + std::to_string(a.size) +
+                                ": expected 16..2048 pixels");
+  if (a.strip < 1)
+    throw std::invalid_argument("render --strip " + std::to_string(a.strip) +
+                                ": expected at least 1 frame");
+  if (a.columns < 0)
+    throw std::invalid_argument("render --columns " + std::to_string(a.columns) +
+                                ": expected 0 (one row) or more");
+  if (!(a.fps > 0) || !std::isfinite(a.fps))
+    throw std::invalid_argument("render --fps " + std::to_string(a.fps) +
+                                ": expected a positive number of frames per second");
+  if (a.out.empty()) throw std::invalid_argument("render --out: empty prefix");
   if (!a.policy.empty()) {
     // A trained policy: its run folder names the task and variant.
     const sims::Config cfg = sims::parse_config(a.config);
@@ -38,9 +54,6 @@ void run_render(const RenderArgs& a) {
                 ok ? "success" : "no success", a.out.c_str(), a.out.c_str());
     return;
   }
-  if (a.size < 16 || a.size > 2048)
-    throw std::invalid_argument("render --size " + std::to_string(a.size) +
-                                ": expected 16..2048 pixels");
   const sims::Config cfg = sims::parse_config(a.config);
   auto env = sims::make_env(a.task, a.variant);
   env->reset(a.seed, cfg);
@@ -66,13 +79,15 @@ void run_render(const RenderArgs& a) {
 Register reg("render", [](CLI::App& app) {
   auto args = std::make_shared<RenderArgs>();
   auto* cmd = app.add_subcommand("render", "Render an expert episode to PREFIX.gif and PREFIX.png");
-  cmd->add_option("--task", args->task, "Task name (pusht, reach, box_lift, ...); ignored with --policy");
+  cmd->add_option("--task", args->task,
+                  "Task name (pusht, reach, box_lift, ...); ignored with --policy");
   cmd->add_option("--variant", args->variant, "Task variant (default: the task's default)");
   cmd->add_option("--config", args->config, "Configuration: e or g_r")->capture_default_str();
   cmd->add_option("--seed", args->seed, "Episode seed")->capture_default_str();
   cmd->add_option("--out", args->out, "Output prefix: writes PREFIX.gif and PREFIX.png")
       ->required();
-  cmd->add_option("--policy", args->policy, "Run folder of a trained policy: render it instead of the expert");
+  cmd->add_option("--policy", args->policy,
+                  "Run folder of a trained policy: render it instead of the expert");
   cmd->add_option("--size", args->size, "Frame width and height in pixels")->capture_default_str();
   cmd->add_option("--strip", args->strip, "Frames in the PNG strip")->capture_default_str();
   cmd->add_option("--columns", args->columns, "Strip frames per row (0: one row)")

@@ -2,6 +2,7 @@
 // Built only when flowmatch has its learning core (autodiff and nn present).
 #ifdef SYMFLOW_FM_HAVE_LEARNING
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -61,7 +62,20 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     fm::TrainOptions opt;
     opt.resume = !args->no_resume;
     opt.progress = !args->quiet;
-    fm::TrainResult r = fm::train(c, args->data, args->out, opt);
+    // A run folder this call creates is removed again if training fails before its first
+    // checkpoint (bad data, divergence at step 3, ...): no half-made run is left behind. A
+    // folder that existed, or holds a checkpoint to resume from, is kept.
+    namespace fs = std::filesystem;
+    const bool existed = fs::exists(args->out);
+    fm::TrainResult r;
+    try {
+      r = fm::train(c, args->data, args->out, opt);
+    } catch (...) {
+      std::error_code ec;
+      if (!existed && !fs::exists(fs::path(args->out) / "checkpoint.safetensors", ec))
+        fs::remove_all(args->out, ec);
+      throw;
+    }
     std::printf("trained %s (%s budget): %lld steps in %.1f s (%.1f steps/s), loss %.5f",
                 args->method.c_str(), args->budget.c_str(), static_cast<long long>(r.steps),
                 r.seconds, r.steps_per_second, r.final_loss);

@@ -2,3 +2,10 @@ symflow_test(experiments_report_test SOURCES report_test.cc LIBS experiments TIM
 symflow_test(experiments_plot_test SOURCES plot_test.cc LIBS experiments TIMEOUT 60)
 symflow_test(experiments_reproduce_smoke_test SOURCES reproduce_smoke_test.cc LIBS experiments
              TIMEOUT 900 LABELS smoke)
+# The error paths of every `symflow` sub-command, run as a user runs the program (the binary's
+# path comes in as SYMFLOW_BIN).
+symflow_test(experiments_cli_errors_test SOURCES cli_errors_test.cc
+             LIBS common nlohmann_json::nlohmann_json TIMEOUT 300)
+target_compile_definitions(experiments_cli_errors_test PRIVATE
+                           SYMFLOW_BIN="$<TARGET_FILE:symflow>")
+add_dependencies(experiments_cli_errors_test symflow)
