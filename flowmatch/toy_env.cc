@@ -23,12 +23,11 @@ eq::SignedPerm ToyReachEnv::act_reflection() const {
 }
 
 void ToyReachEnv::reset(uint64_t seed, sims::Config config) {
-  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 17);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  agent_[0] = -0.1 + 0.2 * u(rng);
-  agent_[1] = 0.1 * u(rng);
-  goal_[0] = 0.3 + 0.5 * u(rng);
-  goal_[1] = 0.3 + 0.5 * u(rng);
+  Rng rng(seed * 0x9E3779B97F4A7C15ull + 17);
+  agent_[0] = -0.1 + 0.2 * uniform01(rng);
+  agent_[1] = 0.1 * uniform01(rng);
+  goal_[0] = 0.3 + 0.5 * uniform01(rng);
+  goal_[1] = 0.3 + 0.5 * uniform01(rng);
   if (config == sims::Config::kGr) {
     agent_[0] = -agent_[0];
     goal_[0] = -goal_[0];
@@ -119,10 +118,9 @@ void ToyReachExpert::act(const sims::Env& env, double* action) {
   double d = std::hypot(dx, dy);
   // Full speed (0.1 per step) until close, then the exact remaining step.
   double speed = std::min(1.0, d / 0.1);
-  std::normal_distribution<double> n(0.0, 0.05);
   double nx = d > 1e-9 ? dx / d : 0.0, ny = d > 1e-9 ? dy / d : 0.0;
-  action[0] = speed * nx + (d > 0.15 ? n(rng_) : 0.0);
-  action[1] = speed * ny + (d > 0.15 ? n(rng_) : 0.0);
+  action[0] = speed * nx + (d > 0.15 ? normal(rng_, 0.0, 0.05) : 0.0);
+  action[1] = speed * ny + (d > 0.15 ? normal(rng_, 0.0, 0.05) : 0.0);
 }
 
 std::unique_ptr<sims::Expert> make_toy_expert(const sims::Env& env) {

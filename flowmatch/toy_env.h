@@ -10,10 +10,10 @@
 #pragma once
 
 #include <memory>
-#include <random>
 #include <string>
 #include <vector>
 
+#include "common/rng.h"
 #include "sims/env.h"
 
 namespace symflow::fm {
@@ -52,7 +52,7 @@ class ToyReachExpert : public sims::Expert {
   void act(const sims::Env& env, double* action) override;
 
  private:
-  std::mt19937_64 rng_;
+  Rng rng_;
 };
 
 std::unique_ptr<sims::Expert> make_toy_expert(const sims::Env& env);

@@ -4,9 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <random>
 #include <stdexcept>
 #include <string>
+
+#include "common/rng.h"
 
 namespace symflow::fm {
 
@@ -41,12 +42,9 @@ void WindowSampler::get(int64_t i, float* obs, float* actions) const {
 EpisodeSplit split_episodes(int n, double val_fraction, uint64_t seed) {
   std::vector<int> ids(n);
   for (int i = 0; i < n; ++i) ids[i] = i;
-  std::mt19937_64 rng(seed);
-  // Fisher-Yates with our own index draw, so the split is the same on every standard library.
-  for (int i = n - 1; i > 0; --i) {
-    int j = int(rng() % uint64_t(i + 1));
-    std::swap(ids[i], ids[j]);
-  }
+  // Fisher-Yates with the portable draws, so the split is the same on every standard library.
+  Rng rng(seed);
+  shuffle(ids.begin(), ids.end(), rng);
   int n_val = int(std::lround(val_fraction * n));
   if (val_fraction > 0 && n > 1) n_val = std::max(n_val, 1);
   n_val = std::min(n_val, n - 1 < 0 ? 0 : n - 1);
