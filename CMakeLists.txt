@@ -29,11 +29,10 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
-find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 include(SymflowHelpers)
-include(SymflowDeps)   # oneDNN, SuiteSparse/SPQR, MuJoCo, Box2D, cairo, giflib: imported targets
+include(SymflowDeps)   # oneDNN, SuiteSparse/SPQR, MuJoCo, Box2D, cairo, giflib, HDF5: imported targets
 
 # ---- Libraries, one per folder ----------------------------------------------
 foreach(dir common autodiff nn equivariance flowmatch sims experiments)

@@ -37,3 +37,25 @@ _symflow_import(box2d SYMFLOW_BOX2D_INC box2d/box2d.h box2d)
 # cairo (2-D drawing) and giflib (GIF encoding).
 _symflow_import(cairo SYMFLOW_CAIRO_INC cairo/cairo.h cairo)
 _symflow_import(gif SYMFLOW_GIF_INC gif_lib.h gif)
+# HDF5 (the serial C library) for the demonstration datasets. Not through CMake's FindHDF5: it
+# probes the h5cc compiler wrapper with a C try_compile, which fails in a project declared
+# `project(x CXX)` that calls find_package(symflow). Debian installs hdf5.h and libhdf5.so under
+# hdf5/serial/, which hdf5.pc (pkg-config) names; the same sub-folders are searched without it.
+if(NOT TARGET symflow_dep::hdf5)
+  find_package(PkgConfig QUIET)
+  if(PKG_CONFIG_FOUND)
+    pkg_check_modules(SYMFLOW_PC_HDF5 QUIET hdf5)
+  endif()
+  find_path(SYMFLOW_HDF5_INC hdf5.h HINTS ${SYMFLOW_PC_HDF5_INCLUDE_DIRS}
+            PATH_SUFFIXES hdf5/serial)
+  find_library(SYMFLOW_LIB_hdf5 NAMES hdf5 hdf5_serial HINTS ${SYMFLOW_PC_HDF5_LIBRARY_DIRS}
+               PATH_SUFFIXES hdf5/serial)
+  if(NOT SYMFLOW_HDF5_INC OR NOT SYMFLOW_LIB_hdf5)
+    message(FATAL_ERROR "symflow: HDF5 not found (header hdf5.h, library hdf5). "
+                        "Run scripts/install_deps.sh to install the Debian packages (libhdf5-dev).")
+  endif()
+  add_library(symflow_dep::hdf5 UNKNOWN IMPORTED GLOBAL)
+  set_target_properties(symflow_dep::hdf5 PROPERTIES
+    IMPORTED_LOCATION ${SYMFLOW_LIB_hdf5}
+    INTERFACE_INCLUDE_DIRECTORIES ${SYMFLOW_HDF5_INC})
+endif()

@@ -12,6 +12,13 @@ function(symflow_library name)
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/symflow>)
   target_link_libraries(${name} PUBLIC ${A_PUBLIC} PRIVATE ${A_PRIVATE})
+  # A project using the installed package compiles the headers as C++20, and for the instruction
+  # set the libraries were built for: Eigen's alignment (16 bytes, or 64 with AVX-512) must agree
+  # on both sides of the library boundary.
+  target_compile_features(${name} PUBLIC cxx_std_20)
+  if(SYMFLOW_NATIVE)
+    target_compile_options(${name} INTERFACE $<INSTALL_INTERFACE:-march=native>)
+  endif()
   if(NOT name STREQUAL "common")
     target_link_libraries(${name} PUBLIC common)
   endif()
