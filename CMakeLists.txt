@@ -21,6 +21,30 @@ add_compile_options(-Wall -Wextra)
 if(SYMFLOW_NATIVE)
   add_compile_options(-march=native)
 endif()
+# Sanitizer builds (docs/testing.md): "address,undefined" (GCC or Clang) or "thread" (Clang with
+# LLVM's libomp, whose Archer tool tells ThreadSanitizer about OpenMP's synchronisation).
+set(SYMFLOW_SANITIZE "" CACHE STRING
+    "Sanitizers to build with: empty (none), \"address,undefined\" or \"thread\"")
+set_property(CACHE SYMFLOW_SANITIZE PROPERTY STRINGS "" "address,undefined" "thread")
+if(SYMFLOW_SANITIZE)
+  if(NOT SYMFLOW_SANITIZE MATCHES "^(address,undefined|address|undefined|thread)$")
+    message(FATAL_ERROR "symflow: SYMFLOW_SANITIZE='${SYMFLOW_SANITIZE}' is not one of "
+                        "\"\", \"address,undefined\", \"thread\"")
+  endif()
+  if(SYMFLOW_SANITIZE STREQUAL "thread" AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    # GCC's libgomp is not instrumented: its barriers are invisible to ThreadSanitizer, which then
+    # reports every OpenMP loop as a race.
+    message(FATAL_ERROR "symflow: SYMFLOW_SANITIZE=thread needs Clang and LLVM's libomp "
+                        "(CC=clang CXX=clang++, package libomp-14-dev); see docs/testing.md")
+  endif()
+  # -g1: line tables, so that every report names file:line.
+  add_compile_options(-fsanitize=${SYMFLOW_SANITIZE} -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=${SYMFLOW_SANITIZE})
+  if(SYMFLOW_SANITIZE MATCHES "undefined")
+    # Undefined behaviour aborts the process (and fails its test) instead of printing and going on.
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+endif()
 
 include(GNUInstallDirs)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
@@ -46,6 +70,12 @@ if(SYMFLOW_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   add_subdirectory(tests)
+  # `cmake --build <dir> --target threads_tests`: only what `ctest -L threads` runs (the TSan job).
+  get_property(_threads_tests GLOBAL PROPERTY SYMFLOW_THREADS_TESTS)
+  add_custom_target(threads_tests)
+  if(_threads_tests)
+    add_dependencies(threads_tests ${_threads_tests})
+  endif()
 endif()
 if(SYMFLOW_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)

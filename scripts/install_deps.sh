@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # Installs symflow's build and run-time dependencies from Debian 12 packages.
 # Idempotent: packages already present are skipped; nothing is downloaded from elsewhere.
+#   scripts/install_deps.sh               what building and testing symflow needs
+#   scripts/install_deps.sh --sanitizers  also Clang, LLVM's OpenMP runtime (with Archer) and the
+#                                         sanitizer runtimes, for the sanitizer builds of .ci/run
+#                                         (docs/testing.md)
 set -euo pipefail
 PKGS=(
   build-essential cmake pkg-config git
@@ -12,6 +16,12 @@ PKGS=(
   libgtest-dev libgmock-dev libbenchmark-dev
   gnuplot-nox
 )
+if [ "${1:-}" = "--sanitizers" ]; then
+  PKGS+=(clang-14 libclang-rt-14-dev libomp-14-dev llvm-14)
+elif [ -n "${1:-}" ]; then
+  echo "usage: $0 [--sanitizers]" >&2
+  exit 2
+fi
 missing=()
 for p in "${PKGS[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

@@ -1,9 +1,13 @@
 # Tests of flowmatch/: data, normalisation and windows always; learning once it is built.
-symflow_test(flowmatch_data_test SOURCES data_test.cc LIBS flowmatch TIMEOUT 120)
+# THREADS: the tests that collect, train or evaluate with 2 threads (label `threads`, run under
+# ThreadSanitizer by .ci/run).
+symflow_test(flowmatch_data_test SOURCES data_test.cc LIBS flowmatch TIMEOUT 120
+             THREADS "Collect.ToyExpertSucceedsAndIsIndependentOfThreads")
 symflow_test(flowmatch_dataset_hostile_test SOURCES dataset_hostile_test.cc LIBS flowmatch
              TIMEOUT 60)
 if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/learning_test.cc)
-  symflow_test(flowmatch_learning_test SOURCES learning_test.cc LIBS flowmatch TIMEOUT 300)
+  symflow_test(flowmatch_learning_test SOURCES learning_test.cc LIBS flowmatch TIMEOUT 300
+               THREADS "Trainer.ResumedRunEqualsUninterruptedRun:Policy.RecedingHorizon*")
 endif()
 if(SYMFLOW_FM_HAVE_LEARNING)
   symflow_test(flowmatch_output_test SOURCES output_test.cc LIBS flowmatch TIMEOUT 120)
