@@ -1,7 +1,11 @@
 // TrainConfig presets, validation and JSON.
 #include "flowmatch/config.h"
 
+#include <cmath>
+#include <cstdint>
+#include <limits>
 #include <stdexcept>
+#include <type_traits>
 
 namespace symflow::fm {
 
@@ -85,10 +89,45 @@ void TrainConfig::validate() const {
   auto bad = [](const std::string& f, const std::string& why) {
     throw std::invalid_argument("TrainConfig." + f + ": " + why);
   };
-  if (obs_horizon < 1) bad("obs_horizon", "must be >= 1");
-  if (pred_horizon < 1) bad("pred_horizon", "must be >= 1");
+  // Upper bounds too: a config.json is input, and a hostile width of 2^31 - 1 must be a clear
+  // error, not an allocation failure (or an int overflow in a size) when the network is built.
+  auto in_range = [&](const char* f, int64_t v, int64_t lo, int64_t hi) {
+    if (v < lo || v > hi)
+      bad(f, std::to_string(v) + " is outside [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                 "]");
+  };
+  // Every floating-point field is finite (JSON has no NaN; 1e400 parses as infinity).
+  auto finite = [&](const char* f, double v) {
+    if (!std::isfinite(v)) bad(f, "must be finite, not " + std::to_string(v));
+  };
+  in_range("obs_horizon", obs_horizon, 1, 1024);
+  in_range("pred_horizon", pred_horizon, 1, 1024);
   if (action_horizon < 1 || action_horizon > pred_horizon)
     bad("action_horizon", "must be in [1, pred_horizon]");
+  in_range("width", width, 1, 16384);
+  in_range("depth", depth, 1, 256);
+  in_range("time_dim", time_dim, 4, 16384);
+  in_range("tf_width", tf_width, 1, 16384);
+  in_range("tf_layers", tf_layers, 1, 256);
+  in_range("heads", heads, 1, 1024);
+  in_range("integration_steps", integration_steps, 1, 1000000);
+  in_range("batch_size", batch_size, 1, int64_t(1) << 24);
+  in_range("threads", threads, 1, 1024);
+  in_range("warmup_steps", warmup_steps, 0, std::numeric_limits<int64_t>::max());
+  in_range("val_every", val_every, 0, std::numeric_limits<int64_t>::max());
+  finite("equivreg_lambda", equivreg_lambda);
+  finite("time_scale", time_scale);
+  finite("val_fraction", val_fraction);
+  finite("lr", lr);
+  finite("weight_decay", weight_decay);
+  finite("min_lr", min_lr);
+  finite("grad_clip", grad_clip);
+  finite("ema_power", ema_power);
+  if (!(beta1 >= 0 && beta1 < 1)) bad("beta1", "must be in [0, 1)");
+  if (!(beta2 >= 0 && beta2 < 1)) bad("beta2", "must be in [0, 1)");
+  if (!(ema_max_decay >= 0 && ema_max_decay <= 1)) bad("ema_max_decay", "must be in [0, 1]");
+  if (!(weight_decay >= 0)) bad("weight_decay", "must be >= 0");
+  if (!(min_lr >= 0)) bad("min_lr", "must be >= 0");
   if (output != "clean" && output != "velocity")
     bad("output", "'" + output + "' is not available (clean, velocity)");
   if (arch != "mlp" && arch != "transformer")
@@ -136,14 +175,15 @@ void TrainConfig::validate() const {
 }
 
 // One list of fields drives both directions of the JSON conversion.
-#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                           \
-  X(symaug_mode)                                                                              \
-  X(equivreg_lambda)                                                                          \
-  X(equivnet_arch) X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) X(width) X(depth) \
-      X(time_dim) X(time_scale) X(film) X(output) X(act) X(time_sampling) X(integration_steps)          \
-          X(norm_symmetric) X(val_fraction) X(only_successful) X(steps) X(batch_size) X(lr)   \
-              X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr) X(grad_clip)        \
-                  X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every) X(val_every)  \
+#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                          \
+  X(symaug_mode)                                                                             \
+  X(equivreg_lambda)                                                                         \
+  X(equivnet_arch)                                                                           \
+  X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) X(width) X(depth) X(time_dim)     \
+      X(time_scale) X(film) X(output) X(act) X(time_sampling) X(integration_steps)           \
+          X(norm_symmetric) X(val_fraction) X(only_successful) X(steps) X(batch_size) X(lr)  \
+              X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr) X(grad_clip)       \
+                  X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every) X(val_every) \
                       X(checkpoint_every) X(budget)
 
 // The transformer's sizes are written only for arch "transformer", so the config.json of an MLP
@@ -164,34 +204,87 @@ nlohmann::json to_json(const TrainConfig& c) {
   return j;
 }
 
+namespace {
+
+// A JSON value for an error message, at most ~60 characters (invalid UTF-8 replaced).
+std::string short_dump(const nlohmann::json& v) {
+  std::string s = v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  if (s.size() > 60) s = s.substr(0, 57) + "...";
+  return s;
+}
+
+// Field `key` of type T, strictly: a bool must be true/false, a string a string, a floating-point
+// field a number, an integer field an integer (or a float with an integral value, as `--set
+// steps=1e4` gives) within T's range. nlohmann's own get<int>() would truncate 3.7 to 3 and
+// convert 1e30 with undefined behaviour.
+template <class T>
+T read_field(const nlohmann::json& v, const std::string& key) {
+  auto bad = [&](const std::string& expected) -> T {
+    throw std::invalid_argument("train config: field '" + key + "': expected " + expected +
+                                ", got " + short_dump(v));
+  };
+  if constexpr (std::is_same_v<T, bool>) {
+    return v.is_boolean() ? v.get<bool>() : bad("true or false");
+  } else if constexpr (std::is_same_v<T, std::string>) {
+    return v.is_string() ? v.get<std::string>() : bad("a string");
+  } else if constexpr (std::is_floating_point_v<T>) {
+    return v.is_number() ? v.get<T>() : bad("a number");
+  } else {
+    static_assert(std::is_integral_v<T>);
+    const std::string range = "an integer in [" + std::to_string(std::numeric_limits<T>::min()) +
+                              ", " + std::to_string(std::numeric_limits<T>::max()) + "]";
+    if (v.is_number_unsigned()) {
+      const uint64_t u = v.get<uint64_t>();
+      if (u > static_cast<uint64_t>(std::numeric_limits<T>::max())) return bad(range);
+      return static_cast<T>(u);
+    }
+    if (v.is_number_integer()) {
+      const int64_t i = v.get<int64_t>();
+      if (i < 0 && !std::is_signed_v<T>) return bad(range);
+      if (std::is_signed_v<T> && (i < static_cast<int64_t>(std::numeric_limits<T>::min()) ||
+                                  i > static_cast<int64_t>(std::numeric_limits<T>::max())))
+        return bad(range);
+      return static_cast<T>(i);
+    }
+    if (v.is_number_float()) {
+      const double d = v.get<double>();
+      // Compare in double; the bounds are exact powers of two (+-1 for the maximum).
+      const double lo = static_cast<double>(std::numeric_limits<T>::min());
+      const double hi_excl = 2.0 * (static_cast<double>(std::numeric_limits<T>::max() / 2 + 1));
+      if (std::isfinite(d) && std::trunc(d) == d && d >= lo && d < hi_excl)
+        return static_cast<T>(d);
+    }
+    return bad(range);
+  }
+}
+
+}  // namespace
+
 TrainConfig train_config_from_json(const nlohmann::json& j, TrainConfig c) {
-  if (!j.is_object()) throw std::invalid_argument("train config: expected a JSON object");
+  if (!j.is_object())
+    throw std::invalid_argument("train config: expected a JSON object, got " + short_dump(j));
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string& key = it.key();
-    try {
-      if (key == "method") {
-        c.method = parse_method(it->get<std::string>());
-        continue;
-      }
-      if (key == "integrator") {
-        c.integrator = parse_integrator(it->get<std::string>());
-        continue;
-      }
-      if (key == "norm") {
-        c.norm = parse_norm_kind(it->get<std::string>());
-        continue;
-      }
-#define X(f)                                   \
-  if (key == #f) {                             \
-    c.f = it->get<decltype(TrainConfig::f)>(); \
-    continue;                                  \
-  }
-      SYMFLOW_FM_CONFIG_FIELDS(X)
-      SYMFLOW_FM_TRANSFORMER_FIELDS(X)
-#undef X
-    } catch (const nlohmann::json::exception& e) {
-      throw std::invalid_argument("train config: field '" + key + "': " + e.what());
+    if (key == "method") {
+      c.method = parse_method(read_field<std::string>(*it, key));
+      continue;
     }
+    if (key == "integrator") {
+      c.integrator = parse_integrator(read_field<std::string>(*it, key));
+      continue;
+    }
+    if (key == "norm") {
+      c.norm = parse_norm_kind(read_field<std::string>(*it, key));
+      continue;
+    }
+#define X(f)                                                                \
+  if (key == #f) {                                                          \
+    c.f = read_field<std::remove_cv_t<decltype(TrainConfig::f)>>(*it, key); \
+    continue;                                                               \
+  }
+    SYMFLOW_FM_CONFIG_FIELDS(X)
+    SYMFLOW_FM_TRANSFORMER_FIELDS(X)
+#undef X
     throw std::invalid_argument("train config: unknown field '" + key + "'");
   }
   return c;

@@ -5,6 +5,7 @@ symflow_test(flowmatch_data_test SOURCES data_test.cc LIBS flowmatch TIMEOUT 120
              THREADS "Collect.ToyExpertSucceedsAndIsIndependentOfThreads")
 symflow_test(flowmatch_dataset_hostile_test SOURCES dataset_hostile_test.cc LIBS flowmatch
              TIMEOUT 60)
+symflow_test(flowmatch_config_json_test SOURCES config_json_test.cc LIBS flowmatch TIMEOUT 60)
 if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/learning_test.cc)
   symflow_test(flowmatch_learning_test SOURCES learning_test.cc LIBS flowmatch TIMEOUT 300
                THREADS "Trainer.ResumedRunEqualsUninterruptedRun:Policy.RecedingHorizon*")

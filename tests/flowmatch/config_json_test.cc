@@ -1,0 +1,75 @@
+// TrainConfig from hostile JSON (a run folder's config.json, `symflow train --set`): every field
+// is read strictly and range-checked, and a valid configuration reads back unchanged.
+// (fuzz/config_fuzz.cc searches for more.)
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <string>
+
+#include "flowmatch/config.h"
+
+namespace fm = symflow::fm;
+using nlohmann::json;
+
+namespace {
+
+// The message of the std::invalid_argument from reading (and validating) j; "" if none.
+std::string error_of(const json& j) {
+  try {
+    fm::train_config_from_json(j).validate();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ConfigJson, IntegerFieldsTakeIntegersOnly) {
+  // get<int>() truncated 3.7 to 3 and converted 1e30 with undefined behaviour.
+  for (const json& v : {json(3.7), json(1e30), json(-1e30), json("16"), json(true), json(nullptr),
+                        json(4294967296LL)}) {
+    const std::string e = error_of({{"width", v}});
+    EXPECT_NE(e.find("field 'width': expected an integer"), std::string::npos)
+        << v.dump() << ": " << e;
+  }
+  // An integral float is an integer (what `--set steps=1e4` gives).
+  EXPECT_EQ(fm::train_config_from_json({{"steps", 1e4}}).steps, 10000);
+  EXPECT_EQ(fm::train_config_from_json({{"seed", 18446744073709551615ULL}}).seed,
+            std::numeric_limits<uint64_t>::max());
+  EXPECT_NE(error_of({{"seed", -1}}).find("field 'seed'"), std::string::npos);
+  EXPECT_NE(error_of({{"film", 1}}).find("field 'film': expected true or false"),
+            std::string::npos);
+  EXPECT_NE(error_of({{"lr", "fast"}}).find("field 'lr': expected a number"), std::string::npos);
+  EXPECT_NE(error_of({{"method", 3}}).find("field 'method': expected a string"), std::string::npos);
+  EXPECT_NE(error_of(json::array()).find("expected a JSON object"), std::string::npos);
+}
+
+TEST(ConfigJson, SizesHaveUpperBoundsAndNumbersMustBeFinite) {
+  // 2^31 - 1 hidden units passed validate() and failed as an allocation when the network was
+  // built; an infinite learning rate (1e400 parses as inf) passed "lr > 0".
+  EXPECT_NE(error_of({{"width", 2147483647}}).find("TrainConfig.width"), std::string::npos);
+  EXPECT_NE(
+      error_of({{"pred_horizon", 100000}, {"action_horizon", 8}}).find("TrainConfig.pred_horizon"),
+      std::string::npos);
+  EXPECT_NE(error_of({{"lr", std::numeric_limits<double>::infinity()}}).find("TrainConfig.lr"),
+            std::string::npos);
+  EXPECT_NE(error_of({{"beta2", 1.0}}).find("TrainConfig.beta2"), std::string::npos);
+  EXPECT_NE(error_of({{"val_every", -5}}).find("TrainConfig.val_every"), std::string::npos);
+  EXPECT_NE(error_of({{"grad_clip", -std::numeric_limits<double>::infinity()}})
+                .find("TrainConfig.grad_clip"),
+            std::string::npos);
+  EXPECT_EQ(error_of({{"width", 16384}, {"grad_clip", -1.0}}), "");
+}
+
+TEST(ConfigJson, EveryPresetReadsBackUnchanged) {
+  for (const char* budget : {"smoke", "quick", "paper"}) {
+    fm::TrainConfig c = fm::TrainConfig::preset(budget);
+    c.arch = "transformer";  // also writes the transformer's fields
+    const json j = fm::to_json(c);
+    EXPECT_EQ(fm::to_json(fm::train_config_from_json(j)), j) << budget;
+  }
+}
+
+}  // namespace
