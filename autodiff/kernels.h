@@ -33,6 +33,15 @@ inline T* grad_gemm_of(Tape<T>& t, const Node<T>& n, int j, T* beta) {
 
 [[noreturn]] void fail(const std::string& who, const std::string& what);
 
+// The tape of x after checking that x is a valid Var of the tape's current generation (never
+// dereferences a null tape).
+template <class T>
+inline Tape<T>& tape_of(Var<T> x, const char* who) {
+  if (!x.valid()) fail(who, "invalid (default-constructed) Var");
+  x.tape->check(x, who);
+  return *x.tape;
+}
+
 #define SYMFLOW_AD_BACKWARD(name) \
   template <class T>              \
   void name(Tape<T>& t, const Node<T>& n)

@@ -1,7 +1,7 @@
 // Fused multi-head scaled dot-product attention.
 //
-// Payload: in = {q, k, v, additive mask or -1}; i[0] = H, i[1] = Dk, i[2] = mask batched (0/1),
-// i[3] = mask kind (0 none, 1 additive, 2 boolean); s[0] = 1/sqrt(Dk); list = boolean mask
+// Payload: in = {q, k, v, additive mask or -1}; heads = H, head_dim = Dk, mask_batched,
+// mask_kind (0 none, 1 additive, 2 boolean); scalar = 1/sqrt(Dk); list = boolean mask
 // (as int32); aux = probabilities P (B, H, Tq, Tk).
 // Work is split over the B*H (batch, head) pairs: each writes only its own columns of the
 // output and of dq, dk, dv, so threads never share an output and results do not depend on the
@@ -159,8 +159,7 @@ template <class T>
 Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
                       std::span<const uint8_t> keep, Shape keep_shape, int kind) {
   const char* who = "attention";
-  Tape<T>& t = *q.tape;
-  t.check(q, who);
+  Tape<T>& t = detail::tape_of(q, who);
   t.check(k, who);
   t.check(v, who);
   if (k.tape != &t || v.tape != &t) fail(who, "q, k, v from different tapes");
@@ -205,11 +204,11 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
       t.record(Op::kAttention, Shape{B, Tq, H * Dv}, {q, k, v, kind == 1 ? amask : Var<T>{}}, who);
   T* P = t.scratch(B * H * Tq * Tk);
   Node<T>& n = t.node(y.id);
-  n.i[0] = H;
-  n.i[1] = Dk;
-  n.i[2] = batched;
-  n.i[3] = kind;
-  n.s[0] = 1.0 / std::sqrt(static_cast<double>(Dk));
+  n.heads = H;
+  n.head_dim = Dk;
+  n.mask_batched = batched;
+  n.mask_kind = kind;
+  n.scalar = 1.0 / std::sqrt(static_cast<double>(Dk));
   n.aux = P;
   n.list = list;
   n.list_len = kind == 2 ? ms.numel() : 0;
@@ -218,8 +217,8 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
   const T* V = v.value();
   const T* M = kind == 1 ? amask.value() : nullptr;
   const int32_t* keepv = kind == 2 ? t.list(list) : nullptr;
-  T* O = n.value;
-  const T sc = static_cast<T>(n.s[0]);
+  T* O = n.out;
+  const T sc = static_cast<T>(n.scalar);
   const int64_t ldq = H * Dk, ldv = H * Dv;
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
   auto run = [&](auto dk_tag, auto dv_tag) {
@@ -267,14 +266,14 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
   T* dK = grad_of(t, n, 1);
   T* dV = grad_of(t, n, 2);
   const int64_t B = nq.shape[0], Tq = nq.shape[1], Tk = nk.shape[1];
-  const int64_t H = n.i[0], Dk = n.i[1], Dv = nv.shape[2] / H;
+  const int64_t H = n.heads, Dk = n.head_dim, Dv = nv.shape[2] / H;
   const int64_t ldq = H * Dk, ldv = H * Dv;
   const T* Q = nq.value;
   const T* K = nk.value;
   const T* V = nv.value;
   const T* P = n.aux;
   const T* dO = n.grad;
-  const T sc = static_cast<T>(n.s[0]);
+  const T sc = static_cast<T>(n.scalar);
   T* dSbuf = t.scratch(B * H * Tk);  // one row of dS per (b, h)
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
   auto run = [&](auto dk_tag, auto dv_tag) {

@@ -56,7 +56,7 @@ static Var<T> binary(Var<T> a, Var<T> b, Op op, const char* who) {
   const int64_t N = a.numel();
   const T* x0 = a.value();
   const T* x1 = b.value();
-  T* o = t.node(y.id).value;
+  T* o = t.node(y.id).out;
   switch (op) {
     case Op::kAdd:
 #pragma omp parallel for schedule(static) if (N >= kParallelElems)
@@ -136,7 +136,7 @@ void detail::bw_binary(Tape<T>& t, const Node<T>& n) {
 }
 
 // ---- add_row, mul_row (b over the last axis), add_col, mul_col (b per row) -------------------
-// Payload: in = {a, b}; i[0] = R rows, i[1] = D (last axis).
+// Payload: in = {a, b}; rows = R, cols = D (last axis).
 
 template <class T>
 static Var<T> broadcast(Var<T> a, Var<T> b, Op op, const char* who) {
@@ -156,11 +156,11 @@ static Var<T> broadcast(Var<T> a, Var<T> b, Op op, const char* who) {
   }
   Var<T> y = t.record(op, sa, {a, b}, who);
   Node<T>& n = t.node(y.id);
-  n.i[0] = R;
-  n.i[1] = D;
+  n.rows = R;
+  n.cols = D;
   const T* x = a.value();
   const T* v = b.value();
-  T* o = n.value;
+  T* o = n.out;
   const bool mulop = op == Op::kMulRow || op == Op::kMulCol;
 #pragma omp parallel for schedule(static) if (R * D >= kParallelElems)
   for (int64_t r = 0; r < R; ++r) {
@@ -201,7 +201,7 @@ Var<T> mul_col(Var<T> a, Var<T> b) {
 
 template <class T>
 void detail::bw_broadcast(Tape<T>& t, const Node<T>& n) {
-  const int64_t R = n.i[0], D = n.i[1];
+  const int64_t R = n.rows, D = n.cols;
   const T* dy = n.grad;
   const T* a = input(t, n, 0)->value;
   const T* b = input(t, n, 1)->value;
@@ -253,12 +253,11 @@ void detail::bw_broadcast(Tape<T>& t, const Node<T>& n) {
   }
 }
 
-// ---- repeat: insert an axis of size n. Payload: in = {x}; i[0] = outer, i[1] = n, i[2] = inner.
+// ---- repeat: insert an axis of size n. Payload: in = {x}; outer, mid = n, inner.
 
 template <class T>
 Var<T> repeat(Var<T> x, int axis, int64_t count) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "repeat");
+  Tape<T>& t = detail::tape_of(x, "repeat");
   const Shape& s = x.shape();
   if (axis < 0 || axis > s.rank || s.rank >= kMaxRank)
     fail("repeat", "axis " + std::to_string(axis) + " invalid for shape " + s.str());
@@ -279,13 +278,13 @@ Var<T> repeat(Var<T> x, int axis, int64_t count) {
   }
   Var<T> y = t.record(Op::kRepeat, so, {x}, "repeat");
   Node<T>& n = t.node(y.id);
-  n.i[0] = outer;
-  n.i[1] = count;
-  n.i[2] = inner;
+  n.outer = outer;
+  n.mid = count;
+  n.inner = inner;
   const T* xv = x.value();
   for (int64_t o = 0; o < outer; ++o)
     for (int64_t c = 0; c < count; ++c)
-      std::memcpy(n.value + (o * count + c) * inner, xv + o * inner, sizeof(T) * inner);
+      std::memcpy(n.out + (o * count + c) * inner, xv + o * inner, sizeof(T) * inner);
   return y;
 }
 
@@ -294,7 +293,7 @@ void detail::bw_repeat(Tape<T>& t, const Node<T>& n) {
   // y[o, c, i] = x[o, i]: dx[o, i] += sum_c dy[o, c, i].
   T* dx = grad_of(t, n, 0);
   if (!dx) return;
-  const int64_t outer = n.i[0], count = n.i[1], inner = n.i[2];
+  const int64_t outer = n.outer, count = n.mid, inner = n.inner;
   for (int64_t o = 0; o < outer; ++o)
     for (int64_t c = 0; c < count; ++c) {
       const T* g = n.grad + (o * count + c) * inner;
@@ -303,20 +302,18 @@ void detail::bw_repeat(Tape<T>& t, const Node<T>& n) {
     }
 }
 
-// ---- unary: in = {x}; s[0] = c (scale, add_scalar); act (kAct) --------------------------------
+// ---- unary: in = {x}; scalar = c (scale, add_scalar); act (kAct) --------------------------------
 
 template <class T>
 static Var<T> unary(Var<T> x, Op op, double c, Act act, const char* who) {
-  Tape<T>& t = *x.tape;
-  if (!x.valid()) fail(who, "invalid (default-constructed) Var");
-  t.check(x, who);
+  Tape<T>& t = detail::tape_of(x, who);
   Var<T> y = t.record(op, x.shape(), {x}, who);
   Node<T>& n = t.node(y.id);
-  n.s[0] = c;
+  n.scalar = c;
   n.act = act;
   const int64_t N = x.numel();
   const T* a = x.value();
-  T* o = n.value;
+  T* o = n.out;
   const T cc = static_cast<T>(c);
   switch (op) {
     case Op::kScale:
@@ -419,7 +416,7 @@ void detail::bw_unary(Tape<T>& t, const Node<T>& n) {
   const T* dy = n.grad;
   const T* x = input(t, n, 0)->value;
   const T* y = n.value;
-  const T c = static_cast<T>(n.s[0]);
+  const T c = static_cast<T>(n.scalar);
   switch (n.op) {
     case Op::kScale:  // y = c x
       for (int64_t e = 0; e < N; ++e) dx[e] += c * dy[e];
@@ -454,14 +451,13 @@ void detail::bw_unary(Tape<T>& t, const Node<T>& n) {
 
 template <class T>
 static Var<T> reduce_all(Var<T> x, bool is_mean, const char* who) {
-  Tape<T>& t = *x.tape;
-  t.check(x, who);
+  Tape<T>& t = detail::tape_of(x, who);
   Var<T> y = t.record(is_mean ? Op::kMeanAll : Op::kSumAll, Shape{}, {x}, who);
   const int64_t N = x.numel();
   const T* a = x.value();
   double s = fixed_sum<T>(N, [&](int64_t e) { return a[e]; });
   if (is_mean) s /= static_cast<double>(std::max<int64_t>(N, 1));
-  t.node(y.id).value[0] = static_cast<T>(s);
+  t.node(y.id).out[0] = static_cast<T>(s);
   return y;
 }
 
@@ -476,8 +472,7 @@ Var<T> mean(Var<T> x) {
 
 template <class T>
 static Var<T> reduce_axis(Var<T> x, int axis, bool is_mean, const char* who) {
-  Tape<T>& t = *x.tape;
-  t.check(x, who);
+  Tape<T>& t = detail::tape_of(x, who);
   const Shape& s = x.shape();
   if (axis < 0 || axis >= s.rank)
     fail(who, "axis " + std::to_string(axis) + " out of range for shape " + s.str());
@@ -495,11 +490,11 @@ static Var<T> reduce_axis(Var<T> x, int axis, bool is_mean, const char* who) {
   const int64_t cnt = s.dim[axis];
   Var<T> y = t.record(is_mean ? Op::kMeanAxis : Op::kSumAxis, so, {x}, who);
   Node<T>& n = t.node(y.id);
-  n.i[0] = outer;
-  n.i[1] = cnt;
-  n.i[2] = inner;
+  n.outer = outer;
+  n.mid = cnt;
+  n.inner = inner;
   const T* a = x.value();
-  T* o = n.value;
+  T* o = n.out;
   const T f = is_mean ? T(1) / static_cast<T>(std::max<int64_t>(cnt, 1)) : T(1);
 #pragma omp parallel for schedule(static) if (outer * cnt * inner >= kParallelElems)
   for (int64_t p = 0; p < outer; ++p) {
@@ -537,7 +532,7 @@ void detail::bw_reduce(Tape<T>& t, const Node<T>& n) {
     return;
   }
   // y[p, i] = sum_c x[p, c, i] (/ cnt)
-  const int64_t outer = n.i[0], cnt = n.i[1], inner = n.i[2];
+  const int64_t outer = n.outer, cnt = n.mid, inner = n.inner;
   const T f = n.op == Op::kMeanAxis ? T(1) / static_cast<T>(std::max<int64_t>(cnt, 1)) : T(1);
   for (int64_t p = 0; p < outer; ++p)
     for (int64_t c = 0; c < cnt; ++c) {
@@ -561,7 +556,7 @@ Var<T> mse(Var<T> a, Var<T> b) {
     const double d = static_cast<double>(x0[e]) - static_cast<double>(x1[e]);
     return d * d;
   });
-  t.node(y.id).value[0] = static_cast<T>(s / static_cast<double>(std::max<int64_t>(N, 1)));
+  t.node(y.id).out[0] = static_cast<T>(s / static_cast<double>(std::max<int64_t>(N, 1)));
   return y;
 }
 
@@ -580,7 +575,7 @@ Var<T> weighted_mse(Var<T> a, Var<T> b, Var<T> w) {
     const double d = static_cast<double>(x0[e]) - static_cast<double>(x1[e]);
     return static_cast<double>(wv[e]) * d * d;
   });
-  t.node(y.id).value[0] = static_cast<T>(s / static_cast<double>(std::max<int64_t>(N, 1)));
+  t.node(y.id).out[0] = static_cast<T>(s / static_cast<double>(std::max<int64_t>(N, 1)));
   return y;
 }
 

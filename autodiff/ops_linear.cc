@@ -15,7 +15,7 @@ using detail::grad_of;
 using detail::input;
 
 // ---- matmul -------------------------------------------------------------------------------
-// Payload: in[0] = a, in[1] = b; i[0] = trans_a, i[1] = trans_b, i[2] = M, i[3] = K; N from shape.
+// Payload: in[0] = a, in[1] = b; trans_a, trans_b, rows = M, cols = K; N from the shape.
 
 namespace {
 
@@ -51,8 +51,7 @@ void matmul_backward_one(bool ta, bool tb, int64_t M, int64_t N, int64_t K, cons
 
 template <class T>
 Var<T> matmul(Var<T> a, Var<T> b, bool trans_a, bool trans_b) {
-  Tape<T>& t = *a.tape;
-  t.check(a, "matmul");
+  Tape<T>& t = detail::tape_of(a, "matmul");
   t.check(b, "matmul");
   const Shape& sa = a.shape();
   const Shape& sb = b.shape();
@@ -65,22 +64,22 @@ Var<T> matmul(Var<T> a, Var<T> b, bool trans_a, bool trans_b) {
                        sb.str() + (trans_b ? "^T" : ""));
   Var<T> y = t.record(Op::kMatMul, Shape{M, N}, {a, b}, "matmul");
   Node<T>& n = t.node(y.id);
-  n.i[0] = trans_a;
-  n.i[1] = trans_b;
-  n.i[2] = M;
-  n.i[3] = K;
-  gemm<T>(trans_a, trans_b, M, N, K, T(1), a.value(), sa[1], b.value(), sb[1], T(0), n.value, N);
+  n.trans_a = trans_a;
+  n.trans_b = trans_b;
+  n.rows = M;
+  n.cols = K;
+  gemm<T>(trans_a, trans_b, M, N, K, T(1), a.value(), sa[1], b.value(), sb[1], T(0), n.out, N);
   return y;
 }
 
 template <class T>
 void detail::bw_matmul(Tape<T>& t, const Node<T>& n) {
-  const int64_t M = n.i[2], K = n.i[3], N = n.shape[1];
+  const int64_t M = n.rows, K = n.cols, N = n.shape[1];
   T ba = 1, bb = 1;
   T* dA = grad_gemm_of(t, n, 0, &ba);
   T* dB = grad_gemm_of(t, n, 1, &bb);
-  matmul_backward_one<T>(n.i[0], n.i[1], M, N, K, input(t, n, 0)->value, input(t, n, 1)->value,
-                         n.grad, dA, ba, dB, bb);
+  matmul_backward_one<T>(n.trans_a, n.trans_b, M, N, K, input(t, n, 0)->value,
+                         input(t, n, 1)->value, n.grad, dA, ba, dB, bb);
 }
 
 // ---- bmm ----------------------------------------------------------------------------------------
@@ -88,8 +87,7 @@ void detail::bw_matmul(Tape<T>& t, const Node<T>& n) {
 
 template <class T>
 Var<T> bmm(Var<T> a, Var<T> b, bool trans_a, bool trans_b) {
-  Tape<T>& t = *a.tape;
-  t.check(a, "bmm");
+  Tape<T>& t = detail::tape_of(a, "bmm");
   t.check(b, "bmm");
   const Shape& sa = a.shape();
   const Shape& sb = b.shape();
@@ -101,19 +99,19 @@ Var<T> bmm(Var<T> a, Var<T> b, bool trans_a, bool trans_b) {
   if (K != Kb) fail("bmm", "inner dimensions differ: a " + sa.str() + ", b " + sb.str());
   Var<T> y = t.record(Op::kBatchMatMul, Shape{B, M, N}, {a, b}, "bmm");
   Node<T>& n = t.node(y.id);
-  n.i[0] = trans_a;
-  n.i[1] = trans_b;
-  n.i[2] = M;
-  n.i[3] = K;
+  n.trans_a = trans_a;
+  n.trans_b = trans_b;
+  n.rows = M;
+  n.cols = K;
   for (int64_t p = 0; p < B; ++p)
     gemm<T>(trans_a, trans_b, M, N, K, T(1), a.value() + p * M * K, sa[2], b.value() + p * K * N,
-            sb[2], T(0), n.value + p * M * N, N);
+            sb[2], T(0), n.out + p * M * N, N);
   return y;
 }
 
 template <class T>
 void detail::bw_bmm(Tape<T>& t, const Node<T>& n) {
-  const int64_t B = n.shape[0], M = n.i[2], K = n.i[3], N = n.shape[2];
+  const int64_t B = n.shape[0], M = n.rows, K = n.cols, N = n.shape[2];
   const T* A = input(t, n, 0)->value;
   const T* Bm = input(t, n, 1)->value;
   T ba = 1, bb = 1;
@@ -121,20 +119,19 @@ void detail::bw_bmm(Tape<T>& t, const Node<T>& n) {
   T* dB = grad_gemm_of(t, n, 1, &bb);
   // Batches write disjoint slices, so the same beta applies to each.
   for (int64_t p = 0; p < B; ++p)
-    matmul_backward_one<T>(n.i[0], n.i[1], M, N, K, A + p * M * K, Bm + p * K * N,
+    matmul_backward_one<T>(n.trans_a, n.trans_b, M, N, K, A + p * M * K, Bm + p * K * N,
                            n.grad + p * M * N, dA ? dA + p * M * K : nullptr, ba,
                            dB ? dB + p * K * N : nullptr, bb);
 }
 
 // ---- linear ------------------------------------------------------------------------------------
-// y = act(x W^T + b). Payload: in = {x, W, b (or -1)}; act; i[0] = R (rows of x flattened),
-// i[1] = in features; aux = z = x W^T + b (R, out), kept only when the activation's derivative
+// y = act(x W^T + b). Payload: in = {x, W, b (or -1)}; act; rows = R (rows of x flattened),
+// cols = in features; aux = z = x W^T + b (R, out), kept only when the activation's derivative
 // needs it (silu, gelu, gelu_erf, mish) and the node requires grad.
 
 template <class T>
 Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "linear");
+  Tape<T>& t = detail::tape_of(x, "linear");
   t.check(W, "linear");
   const Shape& sx = x.shape();
   const Shape& sw = W.shape();
@@ -156,10 +153,10 @@ Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act) {
   T* z = keep_z ? t.scratch(R * out) : nullptr;
   Node<T>& n = t.node(y.id);
   n.act = act;
-  n.i[0] = R;
-  n.i[1] = in;
+  n.rows = R;
+  n.cols = in;
   n.aux = z;
-  T* yv = n.value;
+  T* yv = n.out;
   T* zv = keep_z ? z : yv;
   gemm<T>(false, true, R, out, in, T(1), x.value(), in, W.value(), in, T(0), zv, out);
   const T* bv = b.valid() ? b.value() : nullptr;
@@ -186,7 +183,7 @@ Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act) {
 
 template <class T>
 void detail::bw_linear(Tape<T>& t, const Node<T>& n) {
-  const int64_t R = n.i[0], in = n.i[1], out = n.shape[n.shape.rank - 1];
+  const int64_t R = n.rows, in = n.cols, out = n.shape[n.shape.rank - 1];
   const T* x = input(t, n, 0)->value;
   const T* W = input(t, n, 1)->value;
   T bx = 1, bw = 1;

@@ -28,7 +28,7 @@ void rows_of(const Shape& s, int64_t* R, int64_t* D, const char* who) {
 
 template <class T>
 void check_vec(Var<T> v, int64_t D, const char* who, const char* what, const Shape& xs) {
-  v.tape->check(v, who);
+  detail::tape_of(v, who);
   if (v.shape().rank != 1 || v.shape()[0] != D)
     fail(who, std::string(what) + " must be (" + std::to_string(D) + ") for x " + xs.str() +
                   ", got " + v.shape().str());
@@ -49,20 +49,19 @@ void column_sums(int64_t R, int64_t D, T* acc, F&& f) {
 
 }  // namespace
 
-// ---- softmax / log_softmax: in = {x}; i[0] = R, i[1] = D ---------------------------------------
+// ---- softmax / log_softmax: in = {x}; rows = R, cols = D ---------------------------------------
 
 template <class T>
 static Var<T> softmax_impl(Var<T> x, bool log_form, const char* who) {
-  Tape<T>& t = *x.tape;
-  t.check(x, who);
+  Tape<T>& t = detail::tape_of(x, who);
   int64_t R, D;
   rows_of<T>(x.shape(), &R, &D, who);
   Var<T> y = t.record(log_form ? Op::kLogSoftmax : Op::kSoftmax, x.shape(), {x}, who);
   Node<T>& n = t.node(y.id);
-  n.i[0] = R;
-  n.i[1] = D;
+  n.rows = R;
+  n.cols = D;
   const T* a = x.value();
-  T* o = n.value;
+  T* o = n.out;
 #pragma omp parallel for schedule(static) if (R * D >= kParallelRowElems)
   for (int64_t r = 0; r < R; ++r) {
     const T* ar = a + r * D;
@@ -102,7 +101,7 @@ void detail::bw_softmax(Tape<T>& t, const Node<T>& n) {
   // dx_j = y_j (dy_j - sum_k dy_k y_k).
   T* dx = grad_of(t, n, 0);
   if (!dx) return;
-  const int64_t R = n.i[0], D = n.i[1];
+  const int64_t R = n.rows, D = n.cols;
 #pragma omp parallel for schedule(static) if (R * D >= kParallelRowElems)
   for (int64_t r = 0; r < R; ++r) {
     const T* y = n.value + r * D;
@@ -121,7 +120,7 @@ void detail::bw_log_softmax(Tape<T>& t, const Node<T>& n) {
   // dx_j = dy_j - exp(y_j) sum_k dy_k.
   T* dx = grad_of(t, n, 0);
   if (!dx) return;
-  const int64_t R = n.i[0], D = n.i[1];
+  const int64_t R = n.rows, D = n.cols;
 #pragma omp parallel for schedule(static) if (R * D >= kParallelRowElems)
   for (int64_t r = 0; r < R; ++r) {
     const T* y = n.value + r * D;
@@ -134,12 +133,11 @@ void detail::bw_log_softmax(Tape<T>& t, const Node<T>& n) {
   }
 }
 
-// ---- rms_norm: in = {x, g}; s[0] = eps; i[0] = R, i[1] = D; aux = rinv (R) ------------------
+// ---- rms_norm: in = {x, g}; eps; rows = R, cols = D; aux = rinv (R) ------------------
 
 template <class T>
 Var<T> rms_norm(Var<T> x, Var<T> g, double eps) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "rms_norm");
+  Tape<T>& t = detail::tape_of(x, "rms_norm");
   int64_t R, D;
   rows_of<T>(x.shape(), &R, &D, "rms_norm");
   check_vec(g, D, "rms_norm", "scale g", x.shape());
@@ -147,13 +145,13 @@ Var<T> rms_norm(Var<T> x, Var<T> g, double eps) {
   Var<T> y = t.record(Op::kRMSNorm, x.shape(), {x, g}, "rms_norm");
   T* rinv = t.scratch(R);
   Node<T>& n = t.node(y.id);
-  n.s[0] = eps;
-  n.i[0] = R;
-  n.i[1] = D;
+  n.eps = eps;
+  n.rows = R;
+  n.cols = D;
   n.aux = rinv;
   const T* a = x.value();
   const T* gv = g.value();
-  T* o = n.value;
+  T* o = n.out;
   const T e = static_cast<T>(eps);
 #pragma omp parallel for schedule(static) if (R * D >= kParallelRowElems)
   for (int64_t r = 0; r < R; ++r) {
@@ -174,7 +172,7 @@ void detail::bw_rms_norm(Tape<T>& t, const Node<T>& n) {
   // Forward: xh_j = x_j r, r = 1 / sqrt(mean_k x_k^2 + eps); y_j = xh_j g_j.
   // dg_j += sum_rows dy_j xh_j;  dxh_j = dy_j g_j;
   // dx_j = r (dxh_j - xh_j mean_k(dxh_k xh_k)).
-  const int64_t R = n.i[0], D = n.i[1];
+  const int64_t R = n.rows, D = n.cols;
   const T* x = input(t, n, 0)->value;
   const T* g = input(t, n, 1)->value;
   const T* rinv = n.aux;
@@ -199,12 +197,11 @@ void detail::bw_rms_norm(Tape<T>& t, const Node<T>& n) {
   }
 }
 
-// ---- layer_norm: in = {x, g, b}; s[0] = eps; i[0] = R, i[1] = D; aux = (mean, rinv) (2R) -------
+// ---- layer_norm: in = {x, g, b}; eps; rows = R, cols = D; aux = (mean, rinv) (2R) -------
 
 template <class T>
 Var<T> layer_norm(Var<T> x, Var<T> g, Var<T> b, double eps) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "layer_norm");
+  Tape<T>& t = detail::tape_of(x, "layer_norm");
   int64_t R, D;
   rows_of<T>(x.shape(), &R, &D, "layer_norm");
   check_vec(g, D, "layer_norm", "scale g", x.shape());
@@ -213,14 +210,14 @@ Var<T> layer_norm(Var<T> x, Var<T> g, Var<T> b, double eps) {
   Var<T> y = t.record(Op::kLayerNorm, x.shape(), {x, g, b}, "layer_norm");
   T* stats = t.scratch(2 * R);
   Node<T>& n = t.node(y.id);
-  n.s[0] = eps;
-  n.i[0] = R;
-  n.i[1] = D;
+  n.eps = eps;
+  n.rows = R;
+  n.cols = D;
   n.aux = stats;
   const T* a = x.value();
   const T* gv = g.value();
   const T* bv = b.valid() ? b.value() : nullptr;
-  T* o = n.value;
+  T* o = n.out;
   const T e = static_cast<T>(eps);
   const T invD = T(1) / static_cast<T>(D);
 #pragma omp parallel for schedule(static) if (R * D >= kParallelRowElems)
@@ -248,7 +245,7 @@ void detail::bw_layer_norm(Tape<T>& t, const Node<T>& n) {
   // Forward: xh_j = (x_j - mu) r, r = 1 / sqrt(var + eps); y_j = xh_j g_j + b_j.
   // db_j += sum_rows dy_j; dg_j += sum_rows dy_j xh_j; dxh_j = dy_j g_j;
   // dx_j = r (dxh_j - mean_k dxh_k - xh_j mean_k(dxh_k xh_k)).
-  const int64_t R = n.i[0], D = n.i[1];
+  const int64_t R = n.rows, D = n.cols;
   const T* x = input(t, n, 0)->value;
   const T* g = input(t, n, 1)->value;
   const T* mu = n.aux;

@@ -16,15 +16,14 @@ using detail::kParallelElems;
 
 template <class T>
 Var<T> reshape(Var<T> x, Shape shape) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "reshape");
+  Tape<T>& t = detail::tape_of(x, "reshape");
   if (shape.numel() != x.numel())
     fail("reshape", "cannot reshape " + x.shape().str() + " (" + std::to_string(x.numel()) +
                         " elements) to " + shape.str());
   return t.record_alias(Op::kReshape, shape, x, "reshape");
 }
 
-// ---- transpose: swaps two axes. Payload: i[0], i[1] = the axes (in x's rank) ------------------
+// ---- transpose: swaps two axes. Payload: axis, axis2 = the axes (in x's rank) ------------------
 
 namespace {
 
@@ -63,8 +62,7 @@ void swap_axes(const T* src, const Shape& s, int a0, int a1, T* dst, bool accumu
 
 template <class T>
 Var<T> transpose(Var<T> x, int a0, int a1) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "transpose");
+  Tape<T>& t = detail::tape_of(x, "transpose");
   const Shape& s = x.shape();
   if (s.rank < 2 || a0 < 0 || a1 < 0 || a0 >= s.rank || a1 >= s.rank || a0 == a1)
     fail("transpose", "axes " + std::to_string(a0) + ", " + std::to_string(a1) +
@@ -73,9 +71,9 @@ Var<T> transpose(Var<T> x, int a0, int a1) {
   std::swap(so.dim[a0], so.dim[a1]);
   Var<T> y = t.record(Op::kTranspose, so, {x}, "transpose");
   Node<T>& n = t.node(y.id);
-  n.i[0] = a0;
-  n.i[1] = a1;
-  swap_axes(x.value(), s, a0, a1, n.value, false);
+  n.axis = a0;
+  n.axis2 = a1;
+  swap_axes(x.value(), s, a0, a1, n.out, false);
   return y;
 }
 
@@ -92,16 +90,15 @@ void detail::bw_transpose(Tape<T>& t, const Node<T>& n) {
   // y = swap(x, a0, a1): dx += swap(dy, a0, a1).
   T* dx = grad_of(t, n, 0);
   if (dx)
-    swap_axes<T>(n.grad, n.shape, static_cast<int>(n.i[0]), static_cast<int>(n.i[1]), dx, true);
+    swap_axes<T>(n.grad, n.shape, static_cast<int>(n.axis), static_cast<int>(n.axis2), dx, true);
 }
 
-// ---- concat: list = input ids; i[0] = outer, i[1] = inner, i[2] = axis -------------------------
+// ---- concat: list = input ids; outer, inner, axis -------------------------
 
 template <class T>
 Var<T> concat(std::span<const Var<T>> xs, int axis) {
   if (xs.empty()) fail("concat", "no inputs");
-  Tape<T>& t = *xs[0].tape;
-  if (!xs[0].valid()) fail("concat", "input 0 is an invalid Var");
+  Tape<T>& t = detail::tape_of(xs[0], "concat");
   const Shape& s0 = xs[0].shape();
   if (axis < 0 || axis >= s0.rank)
     fail("concat", "axis " + std::to_string(axis) + " out of range for shape " + s0.str());
@@ -136,9 +133,9 @@ Var<T> concat(std::span<const Var<T>> xs, int axis) {
   Node<T>& n = t.node(y.id);
   n.list = list;
   n.list_len = static_cast<int64_t>(xs.size());
-  n.i[0] = outer;
-  n.i[1] = inner;
-  n.i[2] = axis;
+  n.outer = outer;
+  n.inner = inner;
+  n.axis = axis;
   if (grad) {
     n.requires_grad = true;
     n.grad = grad;
@@ -150,7 +147,7 @@ Var<T> concat(std::span<const Var<T>> xs, int axis) {
     const int64_t len = xs[k].shape().dim[axis] * inner;
     const T* src = xs[k].value();
     for (int64_t o = 0; o < outer; ++o)
-      std::memcpy(n.value + o * row + off, src + o * len, sizeof(T) * len);
+      std::memcpy(n.out + o * row + off, src + o * len, sizeof(T) * len);
     off += len;
   }
   return y;
@@ -164,8 +161,8 @@ Var<T> concat(std::initializer_list<Var<T>> xs, int axis) {
 template <class T>
 void detail::bw_concat(Tape<T>& t, const Node<T>& n) {
   // y[o, off_k + i] = x_k[o, i]: dx_k[o, i] += dy[o, off_k + i].
-  const int64_t outer = n.i[0], inner = n.i[1];
-  const int axis = static_cast<int>(n.i[2]);
+  const int64_t outer = n.outer, inner = n.inner;
+  const int axis = static_cast<int>(n.axis);
   const int64_t row = n.shape.dim[axis] * inner;
   int64_t off = 0;
   for (int64_t k = 0; k < n.list_len; ++k) {
@@ -182,12 +179,11 @@ void detail::bw_concat(Tape<T>& t, const Node<T>& n) {
   }
 }
 
-// ---- slice: i[0] = outer, i[1] = axis size of x, i[2] = inner, i[3] = start ------------------
+// ---- slice: outer, mid = axis size of x, inner, start ------------------
 
 template <class T>
 Var<T> slice(Var<T> x, int axis, int64_t start, int64_t len) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "slice");
+  Tape<T>& t = detail::tape_of(x, "slice");
   const Shape& s = x.shape();
   if (axis < 0 || axis >= s.rank)
     fail("slice", "axis " + std::to_string(axis) + " out of range for shape " + s.str());
@@ -201,13 +197,13 @@ Var<T> slice(Var<T> x, int axis, int64_t start, int64_t len) {
   for (int d = axis + 1; d < s.rank; ++d) inner *= s.dim[d];
   Var<T> y = t.record(Op::kSlice, so, {x}, "slice");
   Node<T>& n = t.node(y.id);
-  n.i[0] = outer;
-  n.i[1] = s.dim[axis];
-  n.i[2] = inner;
-  n.i[3] = start;
+  n.outer = outer;
+  n.mid = s.dim[axis];
+  n.inner = inner;
+  n.start = start;
   const T* src = x.value();
   for (int64_t o = 0; o < outer; ++o)
-    std::memcpy(n.value + o * len * inner, src + (o * s.dim[axis] + start) * inner,
+    std::memcpy(n.out + o * len * inner, src + (o * s.dim[axis] + start) * inner,
                 sizeof(T) * len * inner);
   return y;
 }
@@ -217,7 +213,7 @@ void detail::bw_slice(Tape<T>& t, const Node<T>& n) {
   // y[o, c, i] = x[o, start + c, i].
   T* dx = grad_of(t, n, 0);
   if (!dx) return;
-  const int64_t outer = n.i[0], full = n.i[1], inner = n.i[2], start = n.i[3];
+  const int64_t outer = n.outer, full = n.mid, inner = n.inner, start = n.start;
   const int64_t len = n.shape.numel() / std::max<int64_t>(outer, 1);
   for (int64_t o = 0; o < outer; ++o) {
     const T* g = n.grad + o * len;
@@ -226,12 +222,11 @@ void detail::bw_slice(Tape<T>& t, const Node<T>& n) {
   }
 }
 
-// ---- index_select: list = index (M); i[0] = inner (elements per row) ---------------------------
+// ---- index_select: list = index (M); inner (elements per row) ---------------------------
 
 template <class T>
 Var<T> index_select(Var<T> x, std::span<const int32_t> index) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "index_select");
+  Tape<T>& t = detail::tape_of(x, "index_select");
   const Shape& s = x.shape();
   if (s.rank < 1) fail("index_select", "x must have rank >= 1, got " + s.str());
   const int64_t N = s.dim[0];
@@ -247,10 +242,10 @@ Var<T> index_select(Var<T> x, std::span<const int32_t> index) {
   Node<T>& n = t.node(y.id);
   n.list = list;
   n.list_len = static_cast<int64_t>(index.size());
-  n.i[0] = inner;
+  n.inner = inner;
   const T* src = x.value();
   for (std::size_t m = 0; m < index.size(); ++m)
-    std::memcpy(n.value + m * inner, src + index[m] * inner, sizeof(T) * inner);
+    std::memcpy(n.out + m * inner, src + index[m] * inner, sizeof(T) * inner);
   return y;
 }
 
@@ -259,7 +254,7 @@ void detail::bw_index_select(Tape<T>& t, const Node<T>& n) {
   // y[m] = x[index[m]]: dx[index[m]] += dy[m], in order m = 0, 1, ... (deterministic).
   T* dx = grad_of(t, n, 0);
   if (!dx) return;
-  const int64_t inner = n.i[0];
+  const int64_t inner = n.inner;
   const int32_t* index = t.list(n.list);
   for (int64_t m = 0; m < n.list_len; ++m) {
     const T* g = n.grad + m * inner;
@@ -268,12 +263,11 @@ void detail::bw_index_select(Tape<T>& t, const Node<T>& n) {
   }
 }
 
-// ---- gather_cols: list = perm (M) then sign (M); i[0] = R rows, i[1] = D (x's last axis) -----
+// ---- gather_cols: list = perm (M) then sign (M); rows = R, cols = D (x's last axis) -----
 
 template <class T>
 Var<T> gather_cols(Var<T> x, std::span<const int32_t> perm, std::span<const int8_t> sign) {
-  Tape<T>& t = *x.tape;
-  t.check(x, "gather_cols");
+  Tape<T>& t = detail::tape_of(x, "gather_cols");
   const Shape& s = x.shape();
   if (s.rank < 1) fail("gather_cols", "x must have rank >= 1, got " + s.str());
   const int64_t D = s.dim[s.rank - 1];
@@ -301,12 +295,12 @@ Var<T> gather_cols(Var<T> x, std::span<const int32_t> perm, std::span<const int8
   Node<T>& n = t.node(y.id);
   n.list = list;
   n.list_len = M;
-  n.i[0] = R;
-  n.i[1] = D;
+  n.rows = R;
+  n.cols = D;
   const int32_t* p = t.list(list);
   const int32_t* sg = p + M;
   const T* src = x.value();
-  T* o = n.value;
+  T* o = n.out;
 #pragma omp parallel for schedule(static) if (R * M >= kParallelElems)
   for (int64_t r = 0; r < R; ++r)
     for (int64_t i = 0; i < M; ++i)
@@ -319,7 +313,7 @@ void detail::bw_gather_cols(Tape<T>& t, const Node<T>& n) {
   // y[r, i] = s_i x[r, p_i]: dx[r, p_i] += s_i dy[r, i]; rows are disjoint.
   T* dx = grad_of(t, n, 0);
   if (!dx) return;
-  const int64_t R = n.i[0], D = n.i[1], M = n.list_len;
+  const int64_t R = n.rows, D = n.cols, M = n.list_len;
   const int32_t* p = t.list(n.list);
   const int32_t* sg = p + M;
 #pragma omp parallel for schedule(static) if (R * M >= kParallelElems)

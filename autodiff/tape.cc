@@ -129,6 +129,10 @@ Act parse_act(const std::string& name) {
                               "' (expected none, relu, silu, gelu, gelu_erf, tanh, sigmoid, mish)");
 }
 
+void throw_invalid_var(const char* what) {
+  detail::fail(what, "invalid (default-constructed) Var");
+}
+
 template <class T>
 Tape<T>::Tape(int64_t node_capacity, int64_t arena_elems) : arena_(arena_elems) {
   nodes_.reserve(static_cast<std::size_t>(node_capacity));
@@ -140,8 +144,33 @@ template <class T>
 void Tape<T>::check(Var<T> v, const char* who) const {
   if (!v.valid()) detail::fail(who, "invalid (default-constructed) Var");
   if (v.tape != this) detail::fail(who, "Var from a different tape");
-  if (v.id >= size())
-    detail::fail(who, "Var id " + std::to_string(v.id) + " not on the tape (cleared since?)");
+  if (v.gen != generation_)
+    detail::fail(who, "Var recorded before Tape::clear() (generation " + std::to_string(v.gen) +
+                          ", the tape is at " + std::to_string(generation_) +
+                          "): record it again after clear()");
+  if (v.id >= size()) detail::fail(who, "Var id " + std::to_string(v.id) + " not on the tape");
+}
+
+template <class T>
+Var<T> Tape<T>::push(const Node<T>& n) {
+  if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
+  nodes_.push_back(n);
+  return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1), generation_};
+}
+
+template <class T>
+T* Tape<T>::mutable_value(Var<T> v) {
+  check(v, "mutable_value");
+  T* p = nodes_[v.id].out;
+  if (p == nullptr && nodes_[v.id].shape.numel() > 0)
+    detail::fail("mutable_value", std::string("node ") + std::to_string(v.id) + " (op " +
+                                      op_name(nodes_[v.id].op) + ") is read-only");
+  return p;
+}
+
+template <class T>
+Var<T> Tape<T>::uninitialized_constant(Shape shape) {
+  return record(Op::kConstant, shape, {}, "uninitialized_constant");
 }
 
 template <class T>
@@ -162,15 +191,14 @@ Var<T> Tape<T>::record(Op op, Shape shape, std::initializer_list<Var<T>> inputs,
   }
   n.requires_grad = rg && grad_enabled_;
   const int64_t numel = shape.numel();
-  n.value = arena_.alloc(numel);
+  n.out = arena_.alloc(numel);
+  n.value = n.out;
   if (n.requires_grad) {
     n.grad = arena_.alloc(numel);
     n.zero_grad = true;
   }
   n.grad_owner = static_cast<int32_t>(nodes_.size());
-  if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
-  nodes_.push_back(n);
-  return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
+  return push(n);
 }
 
 template <class T>
@@ -182,12 +210,11 @@ Var<T> Tape<T>::record_alias(Op op, Shape shape, Var<T> of, const char* who) {
   n.in[0] = of.id;
   n.requires_grad = nodes_[of.id].requires_grad;
   n.value = nodes_[of.id].value;
+  n.out = nodes_[of.id].out;
   n.grad = nodes_[of.id].grad;
   n.zero_grad = false;  // the aliased node's buffer is initialised (or owned) by that node
   n.grad_owner = nodes_[of.id].grad_owner;
-  if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
-  nodes_.push_back(n);
-  return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
+  return push(n);
 }
 
 template <class T>
@@ -203,17 +230,16 @@ Var<T> Tape<T>::input(const T* data, Shape shape, bool requires_grad) {
   Node<T> n;
   n.op = Op::kInput;
   n.shape = shape;
-  n.value = arena_.alloc(shape.numel());
-  if (shape.numel() > 0) std::memcpy(n.value, data, sizeof(T) * shape.numel());
+  n.out = arena_.alloc(shape.numel());
+  n.value = n.out;
+  if (shape.numel() > 0) std::memcpy(n.out, data, sizeof(T) * shape.numel());
   n.requires_grad = requires_grad && grad_enabled_;
   if (n.requires_grad) {
     n.grad = arena_.alloc(shape.numel());
     n.zero_grad = true;
   }
   n.grad_owner = static_cast<int32_t>(nodes_.size());
-  if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
-  nodes_.push_back(n);
-  return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
+  return push(n);
 }
 
 template <class T>
@@ -236,33 +262,33 @@ Var<T> Tape<T>::constant(const Tensor<T>& t) {
 template <class T>
 Var<T> Tape<T>::full(Shape shape, T value) {
   Var<T> v = record(Op::kConstant, shape, {}, "full");
-  T* p = nodes_[v.id].value;
+  T* p = nodes_[v.id].out;
   for (int64_t i = 0; i < shape.numel(); ++i) p[i] = value;
   return v;
 }
 
 template <class T>
-Var<T> Tape<T>::param(Param<T>& p) {
-  if (p.grad.shape() != p.value.shape()) {
-    p.grad.resize(p.value.shape());
-    p.grad.fill(T(0));
-  }
+Var<T> Tape<T>::param(const Param<T>& p) {
   Node<T> n;
   n.op = Op::kParam;
   n.shape = p.value.shape();
-  n.value = p.value.data();
+  n.value = p.value.data();  // n.out stays nullptr: a param leaf is read-only
   n.requires_grad = grad_enabled_;
-  n.grad = grad_enabled_ ? p.grad.data() : nullptr;
+  if (grad_enabled_) {
+    if (p.grad.shape() != p.value.shape()) {
+      p.grad.resize(p.value.shape());
+      p.grad.fill(T(0));
+    }
+    n.grad = p.grad.data();
+  }
   n.zero_grad = false;  // Param::grad accumulates across backward() calls
   n.grad_owner = static_cast<int32_t>(nodes_.size());
-  if (nodes_.size() == nodes_.capacity()) ++heap_growths_;
-  nodes_.push_back(n);
-  return Var<T>{this, static_cast<int32_t>(nodes_.size() - 1)};
+  return push(n);
 }
 
 template <class T>
 Var<T> Tape<T>::custom(std::initializer_list<Var<T>> inputs, Shape out_shape,
-                       CustomBackwardFn<T> bw, void* ctx) {
+                       CustomBackwardFn<T> bw, const void* ctx) {
   Var<T> v = record(Op::kCustom, out_shape, inputs, "custom");
   nodes_[v.id].custom = bw;
   nodes_[v.id].ctx = ctx;
@@ -301,6 +327,8 @@ TapeStats Tape<T>::stats() const {
 
 template <class T>
 void Tape<T>::clear() {
+  ++generation_;
+  if (generation_ == 0) generation_ = 1;  // 0 is the default Var's, never a tape's
   nodes_.clear();
   lists_.clear();
   arena_.reset();

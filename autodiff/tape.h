@@ -44,11 +44,14 @@ namespace symflow::ad {
 template <class T>
 class Tape;
 
-// A handle to a node of a tape: cheap to copy, valid until the tape is cleared.
+// A handle to a node of a tape: cheap to copy, valid until the tape is cleared. `gen` is the
+// tape's generation when the node was recorded (Tape::clear() starts a new one), so a Var kept
+// across clear() is refused with an error instead of reading whatever node now has its id.
 template <class T>
 struct Var {
   Tape<T>* tape = nullptr;
   int32_t id = -1;
+  uint32_t gen = 0;
 
   bool valid() const { return tape != nullptr && id >= 0; }
   const Shape& shape() const;
@@ -123,7 +126,7 @@ Act parse_act(const std::string& name);
 // Backward of a user-defined op (Tape::custom): reads tape.node(id) (its inputs, value and
 // gradient) and accumulates (+=) into the gradients of the inputs that require grad.
 template <class T>
-using CustomBackwardFn = void (*)(Tape<T>& tape, int32_t id, void* ctx);
+using CustomBackwardFn = void (*)(Tape<T>& tape, int32_t id, const void* ctx);
 
 // One recorded op. The fields an op uses are listed next to its forward in ops.cc.
 template <class T>
@@ -133,16 +136,32 @@ struct Node {
   bool requires_grad = false;
   bool zero_grad = false;  // grad is (re)initialised by each backward() (false: params, aliases)
   int32_t in[4] = {-1, -1, -1, -1};  // input node ids (-1 = unused)
-  int64_t i[4] = {0, 0, 0, 0};       // op-specific integers (axes, sizes, flags)
-  double s[2] = {0, 0};              // op-specific scalars (scale, eps)
-  Shape shape;                       // shape of value
-  T* value = nullptr;                // forward value (shape.numel())
-  T* grad = nullptr;                 // gradient (shape.numel()), nullptr unless requires_grad
-  T* aux = nullptr;                  // saved forward intermediates (op-specific)
-  int64_t list = -1;                 // offset of an int32 list in the tape's list store
-  int64_t list_len = 0;              // its length
+  // The op's payload; each op's forward in ops_*.cc lists the fields it sets.
+  int64_t rows =
+      0;  // R of an (R, D) view (linear, norms, softmax, broadcasts, gather_cols); M of a GEMM
+  int64_t cols = 0;  // D of that view (linear: in features); K (the contracted size) of a GEMM
+  int64_t outer = 0, mid = 0,
+          inner = 0;            // (outer, mid, inner) view around an axis: repeat
+                                // (mid = count), reduce_axis, slice (mid = x's axis), concat
+  int64_t start = 0;            // slice: first index along the axis
+  int32_t axis = 0, axis2 = 0;  // concat: the axis; transpose: the two axes
+  bool trans_a = false, trans_b = false;  // matmul / batch_matmul: operands transposed
+  int32_t heads = 0;                      // attention: H
+  int64_t head_dim = 0;                   // attention: Dk
+  bool mask_batched = false;              // attention: the mask has a batch axis
+  int8_t mask_kind = 0;                   // attention: 0 none, 1 additive, 2 boolean
+  double scalar = 0;                      // scale / add_scalar constant; attention 1/sqrt(Dk)
+  double eps = 0;                         // rms_norm, layer_norm
+  Shape shape;                            // shape of value
+  const T* value = nullptr;               // forward value (shape.numel()), read by every consumer
+  T* out = nullptr;      // the same buffer, writable by the op that made it; nullptr
+                         // for param leaves (a Param's value is read-only here)
+  T* grad = nullptr;     // gradient (shape.numel()), nullptr unless requires_grad
+  T* aux = nullptr;      // saved forward intermediates (op-specific)
+  int64_t list = -1;     // offset of an int32 list in the tape's list store
+  int64_t list_len = 0;  // its length
   CustomBackwardFn<T> custom = nullptr;
-  void* ctx = nullptr;
+  const void* ctx = nullptr;
   int32_t grad_owner = -1;  // node whose gradient buffer this is (differs for aliases)
 };
 
@@ -200,7 +219,6 @@ class Arena {
   }
   int64_t used() const { return used_; }
   int64_t allocations() const { return allocations_; }  // blocks ever obtained from the system
-  const T* first_block() const { return blocks_.empty() ? nullptr : blocks_[0].data; }
 
  private:
   struct Block {
@@ -255,10 +273,12 @@ class Tape {
   Var<T> constant(const Tensor<T>& t);
   // A constant filled with one value.
   Var<T> full(Shape shape, T value);
-  // Points at p.value (no copy); backward() accumulates into p.grad. If p.grad does not have
-  // p.value's shape it is resized and zeroed (first use only). The Param must outlive the
-  // recording and its value must not change until backward() has run.
-  Var<T> param(Param<T>& p);
+  // Points at p.value (no copy, read-only: no op writes a param leaf). With grad mode on,
+  // backward() accumulates into p.grad (Param::grad is the gradient accumulator, see tensor.h);
+  // if it does not have p.value's shape it is resized and zeroed (first use only). With grad
+  // mode off nothing of p is written, so any number of inference tapes may read one model at
+  // once. The Param must outlive the recording and its value must not change until backward().
+  Var<T> param(const Param<T>& p);
 
   // ---- Backward -------------------------------------------------------------------------
   // Seeds d loss = 1 for a scalar (numel 1) loss and propagates to every node that requires
@@ -267,8 +287,10 @@ class Tape {
   // Seeds d out = seed (out.numel() values).
   void backward(Var<T> out, const T* seed);
 
-  // Forgets all nodes; keeps the node array, arena and list capacity.
+  // Forgets all nodes and starts a new generation (every Var recorded before is refused);
+  // keeps the node array, arena and list capacity.
   void clear();
+  uint32_t generation() const { return generation_; }
 
   // With grad mode off nothing requires grad (inference: params are read, no gradient buffers
   // are allocated and backward() throws). Default on.
@@ -276,10 +298,10 @@ class Tape {
   bool grad_enabled() const { return grad_enabled_; }
 
   // ---- Access ---------------------------------------------------------------------------
-  const Shape& shape(Var<T> v) const { return node(v.id).shape; }
-  const T* value(Var<T> v) const { return node(v.id).value; }
-  T* grad(Var<T> v) const { return node(v.id).grad; }
-  bool requires_grad(Var<T> v) const { return node(v.id).requires_grad; }
+  const Shape& shape(Var<T> v) const { return checked(v, "shape").shape; }
+  const T* value(Var<T> v) const { return checked(v, "value").value; }
+  T* grad(Var<T> v) const { return checked(v, "grad").grad; }
+  bool requires_grad(Var<T> v) const { return checked(v, "requires_grad").requires_grad; }
   // The value of a scalar (numel 1) node.
   T item(Var<T> v) const;
   // A copy of the value.
@@ -291,8 +313,13 @@ class Tape {
   // Records a node of shape out_shape with up to 4 inputs; the caller writes its value through
   // mutable_value(). backward calls bw(tape, id, ctx) if the node requires grad.
   Var<T> custom(std::initializer_list<Var<T>> inputs, Shape out_shape, CustomBackwardFn<T> bw,
-                void* ctx);
-  T* mutable_value(Var<T> v) { return node(v.id).value; }
+                const void* ctx);
+  // The writable value of a node this tape allocated (custom ops, constants filled in place);
+  // throws for param leaves.
+  T* mutable_value(Var<T> v);
+  // A constant of the given shape whose value the caller writes through mutable_value()
+  // (per-call buffers of a const forward live here, in the arena, not in the module).
+  Var<T> uninitialized_constant(Shape shape);
 
   // ---- Low level (used by the op implementations) ---------------------------------------
   Node<T>& node(int32_t id) { return nodes_[id]; }
@@ -316,8 +343,15 @@ class Tape {
   T* grad_gemm(int32_t id, T* beta);
   // Throws std::invalid_argument naming `who` unless v is a valid Var of this tape.
   void check(Var<T> v, const char* who) const;
+  // A Var for node id of the current generation (op implementations).
+  Var<T> var(int32_t id) { return Var<T>{this, id, generation_}; }
 
  private:
+  const Node<T>& checked(Var<T> v, const char* who) const {
+    check(v, who);
+    return nodes_[v.id];
+  }
+  Var<T> push(const Node<T>& n);
   void run_backward_from(int32_t last);
   std::vector<Node<T>> nodes_;
   Arena<T> arena_;
@@ -326,19 +360,24 @@ class Tape {
   std::vector<uint8_t> ready_;  // backward(): 1 once a gradient buffer holds valid data
   bool grad_enabled_ = true;
   int64_t heap_growths_ = 0;
+  uint32_t generation_ = 1;  // Var{}.gen == 0 never matches
 };
 
 // ---- Var accessors ----------------------------------------------------------------------
+[[noreturn]] void throw_invalid_var(const char* what);  // tape.cc
 template <class T>
 const Shape& Var<T>::shape() const {
+  if (tape == nullptr) throw_invalid_var("shape");
   return tape->shape(*this);
 }
 template <class T>
 const T* Var<T>::value() const {
+  if (tape == nullptr) throw_invalid_var("value");
   return tape->value(*this);
 }
 template <class T>
 T* Var<T>::grad() const {
+  if (tape == nullptr) throw_invalid_var("grad");
   return tape->grad(*this);
 }
 

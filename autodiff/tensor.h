@@ -129,11 +129,18 @@ class Tensor {
 
 // A trainable parameter: its value, the gradient that backward() accumulates into, and its
 // name (the key in checkpoints, e.g. "blocks.0.attn.wq.weight").
+//
+// Model and workspace apart: a module's forward() is const and sees its Params as const; the
+// value is then read-only (changed only by optimisers, initialisers and checkpoint loading,
+// which hold the module non-const). `grad` is not part of the function the model computes but
+// the accumulator of a grad-mode tape's backward(), so it is `mutable`: a training step (one tape
+// per model) adds into it through a const Param. With grad mode off (inference) no tape touches
+// any member of a Param, which is what lets many threads sample from one model at once.
 template <class T>
 struct Param {
   std::string name;
   Tensor<T> value;
-  Tensor<T> grad;  // same shape as value; zeroed by the optimiser's zero_grad()
+  mutable Tensor<T> grad;  // same shape as value; zeroed by the optimiser's zero_grad()
 
   Param() = default;
   Param(std::string n, Shape s) : name(std::move(n)), value(s), grad(s) {}

@@ -89,15 +89,11 @@ int main(int argc, char** argv) {
       {fm::Method::kSymAug, "average", "symaug"},
       {fm::Method::kEquivReg, "average", "equivreg"},
       {fm::Method::kEquivNet, "average", "equivnet (average)"},
-#ifdef SYMFLOW_FM_HAVE_EMLP
       {fm::Method::kEquivNet, "emlp", "equivnet (emlp)"},
-#endif
       // The transformer fields (tf_width, tf_layers, heads at their defaults).
       {fm::Method::kBaseline, "average", "transformer baseline", "transformer"},
       {fm::Method::kEquivNet, "average", "transformer equivnet (average)", "transformer"},
-#ifdef SYMFLOW_FM_HAVE_EMLP
       {fm::Method::kEquivNet, "etransformer", "transformer equivnet (etransformer)", "transformer"},
-#endif
   };
   for (const Variant& v : variants) {
     const bool mlp_baseline = v.method == fm::Method::kBaseline && std::string(v.net) == "mlp";

@@ -240,7 +240,6 @@ void bench_train(const Workload& w, VelocityNet& model, int steps, int warmup) {
 }
 
 void bench_infer(const Workload& w, VelocityNet& model, int iters) {
-  model.eval();
   const int64_t A = w.act_dim;
   nn::Rng rng(1);
   Tensor<float> obs({1, w.obs_dim}), x0({1, A}), x({1, A}), t({1, 1});
@@ -283,7 +282,6 @@ void bench_infer(const Workload& w, VelocityNet& model, int iters) {
   };
   run(velocity, "velocity_b1", iters);
   run(sample, "sample10euler_b1", std::max(20, iters / 4));
-  model.train();
 }
 
 }  // namespace

@@ -145,7 +145,7 @@ namespace {
 
 // Backward of mix: dx[b, j, :] += sum_h A[h, j] dy[b, h, :].
 template <class T>
-void mix_backward(ad::Tape<T>& tape, int32_t id, void* ctx) {
+void mix_backward(ad::Tape<T>& tape, int32_t id, const void* ctx) {
   const auto& mx = *static_cast<const FourierBasis::Mix<T>*>(ctx);
   const ad::Node<T>& node = tape.node(id);
   T* dx = tape.node(node.in[0]).grad;
@@ -168,9 +168,10 @@ void mix_backward(ad::Tape<T>& tape, int32_t id, void* ctx) {
 // y[b, h, :] = sum_j A[h, j] x[b, j, :], x (R, J m).
 template <class T>
 ad::Var<T> apply_mix(ad::Var<T> x, const FourierBasis::Mix<T>& mx) {
+  if (!x.valid())
+    throw std::invalid_argument("FourierBasis mix: invalid (default-constructed) Var");
   ad::Tape<T>& tape = *x.tape;
-  ad::Var<T> y = tape.custom({x}, x.shape(), &mix_backward<T>,
-                             const_cast<void*>(static_cast<const void*>(&mx)));
+  ad::Var<T> y = tape.custom({x}, x.shape(), &mix_backward<T>, &mx);
   T* yv = tape.mutable_value(y);
   const T* xv = x.value();
   const int64_t R = x.shape()[0], n = x.shape()[1], J = mx.J, m = n / J;

@@ -1,5 +1,6 @@
 #include "equivariance/layers.h"
 
+#include <array>
 #include <cmath>
 #include <stdexcept>
 
@@ -68,13 +69,25 @@ ELinear<T>::ELinear(const Representation& in, const Representation& out, nn::Rng
 }
 
 template <class T>
-ad::Var<T> ELinear<T>::forward(ad::Var<T> x) {
+ad::Var<T> ELinear<T>::forward(ad::Var<T> x) const {
   const ad::Shape shape = x.shape();
   ad::Var<T> rows = rows_of(x, in_->dim(), who_);
   ad::Tape<T>& tape = *x.tape;
   const int64_t R = rows.shape()[0];
-  std::vector<ad::Var<T>>& outs = outs_;  // reused: no allocation after the first step
-  outs.clear();
+  // Per-irrep outputs (one per irrep of the output): a fixed-size local array for the groups of
+  // at most kInline irreps (C2 has 2), a heap vector beyond. Nothing per call lives in the module.
+  constexpr int kInline = 16;
+  std::array<ad::Var<T>, kInline> inline_outs;
+  std::vector<ad::Var<T>> heap_outs;
+  if (out_->num_irreps() > kInline) heap_outs.reserve(size_t(out_->num_irreps()));
+  int n_outs = 0;
+  auto push_out = [&](ad::Var<T> v) {
+    if (out_->num_irreps() > kInline)
+      heap_outs.push_back(v);
+    else
+      inline_outs[size_t(n_outs)] = v;
+    ++n_outs;
+  };
   size_t bi = 0;
   for (int i = 0; i < out_->num_irreps(); ++i) {
     const int64_t width = int64_t(out_->irrep_dim(i)) * out_->multiplicity(i);
@@ -102,9 +115,12 @@ ad::Var<T> ELinear<T>::forward(ad::Var<T> x) {
       y = tape.full(ad::Shape{R, width}, T(0));
       if (i == 0 && bias_) y = ad::add_row(y, tape.param(*bias_));
     }
-    outs.push_back(y);
+    push_out(y);
   }
-  ad::Var<T> y = outs.size() == 1 ? outs[0] : ad::concat(std::span<const ad::Var<T>>(outs), 1);
+  std::span<const ad::Var<T>> outs = out_->num_irreps() > kInline
+                                         ? std::span<const ad::Var<T>>(heap_outs)
+                                         : std::span<const ad::Var<T>>(inline_outs.data(), n_outs);
+  ad::Var<T> y = outs.size() == 1 ? outs[0] : ad::concat(outs, 1);
   return unrows(y, shape);
 }
 
@@ -176,7 +192,7 @@ EPointwise<T>::EPointwise(const Representation& rep, ad::Act act)
 }
 
 template <class T>
-ad::Var<T> EPointwise<T>::forward(ad::Var<T> x) {
+ad::Var<T> EPointwise<T>::forward(ad::Var<T> x) const {
   if (act_ == ad::Act::kNone) return x;
   if (basis_->is_regular_multiple()) return basis_->pointwise_in_regular_basis(x, act_);
   return basis_->to_fourier(ad::activation(basis_->from_fourier(x), act_));
@@ -202,7 +218,7 @@ ERMSNorm<T>::ERMSNorm(const Representation& rep, double eps)
 }
 
 template <class T>
-ad::Var<T> ERMSNorm<T>::forward(ad::Var<T> x) {
+ad::Var<T> ERMSNorm<T>::forward(ad::Var<T> x) const {
   ad::Tape<T>& tape = *x.tape;
   ad::Var<T> w = ad::reshape(tape.param(*weight_), ad::Shape{1, weight_->value.numel()});
   ad::Var<T> g =
@@ -233,7 +249,7 @@ EMLP<T>::EMLP(const Representation& in, const Representation& out, nn::Rng& rng,
 }
 
 template <class T>
-ad::Var<T> EMLP<T>::forward_fourier(ad::Var<T> h) {
+ad::Var<T> EMLP<T>::forward_fourier(ad::Var<T> h) const {
   for (size_t l = 0; l < layers_.size(); ++l) {
     h = layers_[l]->forward(h);
     if (l + 1 < layers_.size()) h = act_->forward(h);
@@ -242,7 +258,7 @@ ad::Var<T> EMLP<T>::forward_fourier(ad::Var<T> h) {
 }
 
 template <class T>
-ad::Var<T> EMLP<T>::forward(ad::Var<T> x) {
+ad::Var<T> EMLP<T>::forward(ad::Var<T> x) const {
   return layers_.back()->out_basis().from_fourier(
       forward_fourier(layers_.front()->in_basis().to_fourier(x)));
 }
@@ -286,7 +302,7 @@ EMultiHeadAttention<T>::EMultiHeadAttention(const Representation& rep, int heads
 }
 
 template <class T>
-ad::Var<T> EMultiHeadAttention<T>::forward(ad::Var<T> x) {
+ad::Var<T> EMultiHeadAttention<T>::forward(ad::Var<T> x) const {
   if (x.shape().rank != 3)
     throw std::invalid_argument("EMultiHeadAttention: input must be (B, T, dim), got " +
                                 x.shape().str());
@@ -341,7 +357,7 @@ ETransformerEncoder<T>::ETransformerEncoder(const Representation& in, const Repr
 }
 
 template <class T>
-ad::Var<T> ETransformerEncoder<T>::forward(ad::Var<T> x, ad::Var<T> cond) {
+ad::Var<T> ETransformerEncoder<T>::forward(ad::Var<T> x, ad::Var<T> cond) const {
   if (x.shape().rank != 3 || x.shape()[2] != in_.dim())
     throw std::invalid_argument("ETransformerEncoder: tokens must be (B, T, " +
                                 std::to_string(in_.dim()) + "), got " + x.shape().str());
@@ -368,7 +384,7 @@ ad::Var<T> ETransformerEncoder<T>::forward(ad::Var<T> x, ad::Var<T> cond) {
     // Invariant features: only the trivial block of h receives them.
     h = ad::add(h, ad::repeat(cond_->forward(cond_->in_basis().to_fourier(cond)), 1, Tn));
   }
-  for (Layer& L : layers_) {
+  for (const Layer& L : layers_) {
     h = ad::add(h, L.attn->forward(L.norm1->forward(h)));
     h = ad::add(h, L.fc2->forward(act_->forward(L.fc1->forward(L.norm2->forward(h)))));
   }

@@ -50,7 +50,7 @@ class ELinear : public nn::UnaryModule<T> {
  public:
   ELinear(const Representation& in, const Representation& out, nn::Rng& rng,
           ELinearOptions options = {});
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
 
   const FourierBasis& in_basis() const { return *in_; }
   const FourierBasis& out_basis() const { return *out_; }
@@ -74,7 +74,6 @@ class ELinear : public nn::UnaryModule<T> {
   std::vector<Block> blocks_;              // irreps present in both
   ad::Param<T>* bias_ = nullptr;           // (M_0 of out)
   std::string who_;                        // for error messages
-  std::vector<ad::Var<T>> outs_;           // per-irrep outputs of forward(), reused
   Eigen::MatrixXd fourier_weight() const;  // out.dim x in.dim in Fourier coordinates
 
  public:
@@ -89,7 +88,7 @@ template <class T>
 class EPointwise : public nn::UnaryModule<T> {
  public:
   EPointwise(const Representation& rep, ad::Act act);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
 
  private:
   std::shared_ptr<const FourierBasis> basis_;
@@ -100,7 +99,7 @@ template <class T>
 class ERMSNorm : public nn::UnaryModule<T> {
  public:
   explicit ERMSNorm(const Representation& rep, double eps = 1e-6);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   ad::Param<T>& weight() { return *weight_; }  // one scale per irrep copy, starts at 1
 
  private:
@@ -123,9 +122,9 @@ template <class T>
 class EMLP : public nn::UnaryModule<T> {
  public:
   EMLP(const Representation& in, const Representation& out, nn::Rng& rng, EMLPOptions options = {});
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   // Fourier coordinates in and out (for composing with other equivariant layers).
-  ad::Var<T> forward_fourier(ad::Var<T> xf);
+  ad::Var<T> forward_fourier(ad::Var<T> xf) const;
   const Representation& hidden() const { return hidden_; }
 
  private:
@@ -140,7 +139,7 @@ template <class T>
 class EMultiHeadAttention : public nn::UnaryModule<T> {
  public:
   EMultiHeadAttention(const Representation& rep, int heads, nn::Rng& rng);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
 
  private:
   int heads_;
@@ -167,7 +166,7 @@ class ETransformerEncoder : public nn::Module<T> {
   ETransformerEncoder(const Representation& in, const Representation& out, nn::Rng& rng,
                       ETransformerOptions options = {});
   // cond: (B, cond_dim) invariant features, or an invalid Var{} when cond_dim == 0.
-  ad::Var<T> forward(ad::Var<T> x, ad::Var<T> cond = {});
+  ad::Var<T> forward(ad::Var<T> x, ad::Var<T> cond = {}) const;
   const Representation& hidden() const { return hidden_; }
 
  private:

@@ -124,9 +124,8 @@ void Policy::sample(const float* obs_hist, const float* a0, float* chunk, int B)
   buf_obs_.resize(size_t(B) * m.obs_size());
   buf_a_.assign(a0, a0 + size_t(B) * m.chunk_size());
   m.obs_norm.normalize(obs_hist, buf_obs_.data(), int64_t(B) * H);
-  // The network does not change at run time; forward() only reads the parameters.
-  VelocityField& field = *const_cast<VelocityField*>(m.field.get());
-  integrate_flow(field, *tape_, buf_obs_.data(), buf_a_.data(), B, m.obs_size(), m.chunk_size(),
+  // The field is shared read-only (const forward); this Policy's tape holds every per-call buffer.
+  integrate_flow(*m.field, *tape_, buf_obs_.data(), buf_a_.data(), B, m.obs_size(), m.chunk_size(),
                  m.config.integrator, m.config.integration_steps, scratch_);
   m.act_norm.unnormalize(buf_a_.data(), chunk, int64_t(B) * Tp);
 }
@@ -135,8 +134,9 @@ void Policy::act(const double* obs, double* actions) {
   if (num_envs_ < 1) throw std::logic_error("Policy::act: call reset() first");
   const PolicyModel& m = *model_;
   const int d_obs = m.obs_dim(), d_act = m.act_dim(), H = m.config.obs_horizon;
-  const int Ta = m.config.action_horizon, Tp = m.config.pred_horizon;
-  std::vector<int> need;
+  const int Ta = m.config.action_horizon;
+  std::vector<int>& need = ws_need_;
+  need.clear();
   for (int b = 0; b < num_envs_; ++b) {
     std::vector<float>& h = history_[b];
     const double* o = obs + size_t(b) * d_obs;
@@ -152,8 +152,10 @@ void Policy::act(const double* obs, double* actions) {
   }
   if (!need.empty()) {
     const int B = int(need.size());
-    std::vector<float> hist(size_t(B) * m.obs_size()), a0(size_t(B) * m.chunk_size()),
-        chunk(size_t(B) * m.chunk_size());
+    std::vector<float>&hist = ws_hist_, &a0 = ws_a0_, &chunk = ws_chunk_;
+    hist.resize(size_t(B) * m.obs_size());
+    a0.resize(size_t(B) * m.chunk_size());
+    chunk.resize(size_t(B) * m.chunk_size());
     for (int j = 0; j < B; ++j) {
       std::memcpy(&hist[size_t(j) * m.obs_size()], history_[need[j]].data(),
                   sizeof(float) * m.obs_size());
@@ -166,7 +168,6 @@ void Policy::act(const double* obs, double* actions) {
                        chunk.begin() + size_t(j) * m.chunk_size() + size_t(Ta) * d_act);
       queue_pos_[b] = 0;
     }
-    (void)Tp;
   }
   for (int b = 0; b < num_envs_; ++b) {
     const float* a = queue_[b].data() + size_t(queue_pos_[b]) * d_act;

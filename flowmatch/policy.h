@@ -86,7 +86,11 @@ class Policy {
   std::vector<std::vector<float>> queue_;    // per environment: queued raw actions
   std::vector<int> queue_pos_;               // next action in queue_ (in actions)
   std::vector<int> started_;                 // history filled
-  std::vector<float> buf_obs_, buf_a_, buf_chunk_, scratch_;
+  // Per-Policy workspace (the model is shared read-only; everything a call writes is here or on
+  // tape_): sizes settle after the first chunk, so control steps then allocate nothing.
+  std::vector<float> buf_obs_, buf_a_, scratch_;
+  std::vector<float> ws_hist_, ws_a0_, ws_chunk_;
+  std::vector<int> ws_need_;
 };
 
 }  // namespace symflow::fm

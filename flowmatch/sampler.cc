@@ -8,7 +8,7 @@ namespace symflow::fm {
 namespace {
 
 // out (B x C) = v(a, x, k) at one time k for every row.
-void velocity(VelocityField& field, ad::Tape<float>& tape, const float* obs, const float* a,
+void velocity(const VelocityField& field, ad::Tape<float>& tape, const float* obs, const float* a,
               float k, int B, int obs_size, int C, float* out) {
   tape.clear();
   tape.set_grad_enabled(false);
@@ -23,8 +23,8 @@ void velocity(VelocityField& field, ad::Tape<float>& tape, const float* obs, con
 
 }  // namespace
 
-void integrate_flow(VelocityField& field, ad::Tape<float>& tape, const float* obs, float* a, int B,
-                    int obs_size, int C, Integrator integrator, int steps,
+void integrate_flow(const VelocityField& field, ad::Tape<float>& tape, const float* obs, float* a,
+                    int B, int obs_size, int C, Integrator integrator, int steps,
                     std::vector<float>& scratch) {
   if (steps < 1) throw std::invalid_argument("integrate_flow: steps must be >= 1");
   const size_t n = size_t(B) * C;

@@ -14,8 +14,8 @@ namespace symflow::fm {
 
 // obs (B x obs_size), a (B x chunk_size): in a0, out the sample a1 (normalised units).
 // `scratch` is resized as needed (4 B x chunk_size floats); the tape is cleared on every call.
-void integrate_flow(VelocityField& field, ad::Tape<float>& tape, const float* obs, float* a, int B,
-                    int obs_size, int chunk_size, Integrator integrator, int steps,
+void integrate_flow(const VelocityField& field, ad::Tape<float>& tape, const float* obs, float* a,
+                    int B, int obs_size, int chunk_size, Integrator integrator, int steps,
                     std::vector<float>& scratch);
 
 }  // namespace symflow::fm

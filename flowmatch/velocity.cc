@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <stdexcept>
+#include <string>
 
 namespace symflow::fm {
 
@@ -50,22 +51,28 @@ MLPVelocity::MLPVelocity(int obs_size, int chunk_size, const TrainConfig& c, nn:
   add_module("output", out_.get());
 }
 
-ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Var<float> k,
-                                 std::vector<float>& scratch) {
+ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Var<float> k) {
+  if (!a1_hat.valid() || !k.valid())
+    throw std::invalid_argument("clean_to_velocity: invalid (default-constructed) Var");
   const int64_t B = a1_hat.shape()[0];
+  if (k.numel() != B)
+    throw std::invalid_argument("clean_to_velocity: k has " + std::to_string(k.numel()) +
+                                " entries for " + std::to_string(B) + " rows");
+  ad::Tape<float>& tape = *a1_hat.tape;
+  ad::Var<float> scale = tape.uninitialized_constant({B});
+  float* sv = tape.mutable_value(scale);
   const float* kv = k.value();
-  scratch.resize(size_t(B));
-  for (int64_t i = 0; i < B; ++i) scratch[size_t(i)] = 1.0f / std::max(1.0f - kv[i], 0.05f);
-  ad::Var<float> scale = a1_hat.tape->constant(scratch.data(), {B});
+  for (int64_t i = 0; i < B; ++i) sv[i] = 1.0f / std::max(1.0f - kv[i], 0.05f);
   return ad::mul_col(ad::sub(a1_hat, a), scale);
 }
 
-ad::Var<float> MLPVelocity::forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) {
+ad::Var<float> MLPVelocity::forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const {
   ad::Var<float> out = raw_forward(obs, a, k);  // (B, chunk)
-  return clean_ ? clean_to_velocity(out, a, k, inv_one_minus_k_) : out;
+  return clean_ ? clean_to_velocity(out, a, k) : out;
 }
 
-ad::Var<float> MLPVelocity::raw_forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) {
+ad::Var<float> MLPVelocity::raw_forward(ad::Var<float> obs, ad::Var<float> a,
+                                        ad::Var<float> k) const {
   ad::Var<float> e = temb_.forward(k);  // (B, time_dim)
   if (!film_) return mlp_->forward(ad::concat({obs, a, e}, 1));
   ad::Var<float> cond = ad::concat({obs, e}, 1);  // (B, obs_size + time_dim)
@@ -97,7 +104,7 @@ SymmetrizedVelocity::SymmetrizedVelocity(std::unique_ptr<VelocityField> inner,
 }
 
 ad::Var<float> SymmetrizedVelocity::forward(ad::Var<float> obs, ad::Var<float> a,
-                                            ad::Var<float> k) {
+                                            ad::Var<float> k) const {
   const int64_t B = obs.shape()[0];
   auto g_obs = [&](ad::Var<float> x) {
     return ad::gather_cols(x, std::span<const int32_t>(obs_perm_),
@@ -120,12 +127,7 @@ std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs
                                                    const eq::SignedPerm& chunk_rep, nn::Rng& rng) {
   if (c.arch == "transformer") {
     if (c.method == Method::kEquivNet && c.equivnet_arch == "etransformer") {
-#ifdef SYMFLOW_FM_HAVE_EMLP
       return make_etransformer_velocity(c, obs_size, chunk_size, obs_rep, chunk_rep, rng);
-#else
-      throw std::invalid_argument(
-          "velocity field: equivnet_arch 'etransformer' needs equivariance/layers");
-#endif
     }
     if (c.method == Method::kEquivNet && c.equivnet_arch != "average")
       throw std::invalid_argument("velocity field: arch 'transformer' with equivnet_arch '" +
@@ -140,11 +142,7 @@ std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs
         "velocity field: equivnet_arch 'etransformer' needs arch "
         "'transformer'");
   if (c.method == Method::kEquivNet && c.equivnet_arch == "emlp") {
-#ifdef SYMFLOW_FM_HAVE_EMLP
     return make_emlp_velocity(c, chunk_size, obs_rep, chunk_rep, rng);
-#else
-    throw std::invalid_argument("velocity field: equivnet_arch 'emlp' needs equivariance/layers");
-#endif
   }
   auto mlp = std::make_unique<MLPVelocity>(obs_size, chunk_size, c, rng);
   if (c.method != Method::kEquivNet) return mlp;

@@ -20,9 +20,11 @@
 
 namespace symflow::fm {
 
+// forward() is const (the model/workspace split of nn::Module): a trained field is shared
+// read-only by every Policy and evaluation thread; per-call buffers live on the caller's tape.
 class VelocityField : public nn::Module<float> {
  public:
-  virtual ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) = 0;
+  virtual ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const = 0;
 };
 
 // The representation on a stacked vector: `copies` blocks of `p` (block i maps to block i).
@@ -35,10 +37,10 @@ eq::SignedPerm tile_signed_perm(const eq::SignedPerm& p, int copies);
 class MLPVelocity : public VelocityField {
  public:
   MLPVelocity(int obs_size, int chunk_size, const TrainConfig& c, nn::Rng& rng);
-  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override;
+  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const override;
 
  private:
-  ad::Var<float> raw_forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k);
+  ad::Var<float> raw_forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const;
   bool film_;
   bool clean_;  // output = "clean": the MLP predicts the clean chunk (see TrainConfig::output)
   ad::Act act_;
@@ -46,7 +48,6 @@ class MLPVelocity : public VelocityField {
   std::unique_ptr<nn::MLP<float>> mlp_;          // concatenation mode
   std::unique_ptr<nn::Linear<float>> in_, out_;  // FiLM mode
   std::vector<std::unique_ptr<nn::Linear<float>>> hidden_, film_layers_;
-  std::vector<float> inv_one_minus_k_;  // (B) scratch of forward(), reused across calls
 };
 
 // The C2 average of an inner field f: v(a, x, k) = 1/2 (f(a, x, k) + g f(g a, g x, k)).
@@ -57,7 +58,7 @@ class SymmetrizedVelocity : public VelocityField {
  public:
   SymmetrizedVelocity(std::unique_ptr<VelocityField> inner, eq::SignedPerm obs_rep,
                       eq::SignedPerm chunk_rep);
-  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override;
+  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const override;
 
  private:
   std::unique_ptr<VelocityField> inner_;
@@ -72,13 +73,11 @@ std::unique_ptr<VelocityField> make_velocity_field(const TrainConfig& c, int obs
                                                    int chunk_size, const eq::SignedPerm& obs_rep,
                                                    const eq::SignedPerm& chunk_rep, nn::Rng& rng);
 
-#ifdef SYMFLOW_FM_HAVE_EMLP
 // equivnet with equivnet_arch "emlp": [obs, a, emb(k)] -> eq::EMLP with input representation
 // obs_rep + chunk_rep + trivial and output chunk_rep (hidden regular^(width/2), depth + 1 layers).
 std::unique_ptr<VelocityField> make_emlp_velocity(const TrainConfig& c, int chunk_size,
                                                   const eq::SignedPerm& obs_rep,
                                                   const eq::SignedPerm& chunk_rep, nn::Rng& rng);
-#endif
 
 // arch "transformer" (flowmatch/velocity_transformer.cc, token layout in docs/flowmatch.md):
 // H observation tokens, T_p action tokens and one time token, every token the vector
@@ -88,7 +87,6 @@ std::unique_ptr<VelocityField> make_emlp_velocity(const TrainConfig& c, int chun
 // SymmetrizedVelocity, for equivnet with equivnet_arch "average".
 std::unique_ptr<VelocityField> make_transformer_velocity(const TrainConfig& c, int obs_size,
                                                          int chunk_size, nn::Rng& rng);
-#ifdef SYMFLOW_FM_HAVE_EMLP
 // ETransformerVelocity (equivnet with equivnet_arch "etransformer"): the same tokens through
 // eq::ETransformerEncoder, every token transforming by obs_rep(1 step) + act_rep(1 step) +
 // trivial, output act_rep(1 step) per action token. obs_rep / chunk_rep are the stacked
@@ -98,14 +96,12 @@ std::unique_ptr<VelocityField> make_etransformer_velocity(const TrainConfig& c, 
                                                           const eq::SignedPerm& obs_rep,
                                                           const eq::SignedPerm& chunk_rep,
                                                           nn::Rng& rng);
-#endif
 
 // TrainConfig::output = "clean": the network's output a1_hat (B, C) is the predicted clean chunk
 // and the velocity is v = (a1_hat - a_k) / max(1 - k, 0.05), one positive scalar per row, so an
-// equivariant a1_hat gives an equivariant v. `scratch` holds the (B) factors (reused by callers
-// across forward passes so the training step allocates nothing).
-ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Var<float> k,
-                                 std::vector<float>& scratch);
+// equivariant a1_hat gives an equivariant v. The (B) factors are a constant in the tape's arena
+// (per call, so concurrent callers with their own tapes never share them).
+ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Var<float> k);
 
 // Applies a signed permutation to every row of x (..., D) on the tape.
 ad::Var<float> apply_rep(ad::Var<float> x, const eq::SignedPerm& p);

@@ -32,16 +32,15 @@ class EMLPVelocity : public VelocityField {
     add_module("time_embedding", &temb_);
     add_module("emlp", net_.get());
   }
-  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override {
+  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const override {
     ad::Var<float> out = net_->forward(ad::concat({obs, a, temb_.forward(k)}, 1));
-    return clean_ ? clean_to_velocity(out, a, k, inv_one_minus_k_) : out;
+    return clean_ ? clean_to_velocity(out, a, k) : out;
   }
 
  private:
   bool clean_;  // TrainConfig::output == "clean": the EMLP predicts the clean chunk
   nn::SinusoidalTimeEmbedding<float> temb_;
   std::unique_ptr<eq::EMLP<float>> net_;
-  std::vector<float> inv_one_minus_k_;  // (B) scratch of the clean output
 };
 
 }  // namespace

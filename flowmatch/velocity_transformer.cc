@@ -21,14 +21,11 @@
 #include <stdexcept>
 #include <string>
 
-#include "flowmatch/velocity.h"
-#include "nn/transformer.h"
-
-#ifdef SYMFLOW_FM_HAVE_EMLP
 #include "equivariance/group.h"
 #include "equivariance/layers.h"
 #include "equivariance/representation.h"
-#endif
+#include "flowmatch/velocity.h"
+#include "nn/transformer.h"
 
 namespace symflow::fm {
 namespace {
@@ -124,11 +121,11 @@ class TransformerVelocity : public VelocityField {
     add_module("head", &head_);
   }
 
-  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override {
+  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const override {
     ad::Var<float> x = make_tokens(L_, obs, a, temb_.forward(k));          // (B, N, D)
     ad::Var<float> h = encoder_.forward(pos_.forward(embed_.forward(x)));  // (B, N, width)
     ad::Var<float> out = chunk_of(L_, head_.forward(h));                   // (B, T_p d_act)
-    return clean_ ? clean_to_velocity(out, a, k, inv_one_minus_k_) : out;
+    return clean_ ? clean_to_velocity(out, a, k) : out;
   }
 
  private:
@@ -139,10 +136,8 @@ class TransformerVelocity : public VelocityField {
   nn::LearnedPositionalEmbedding<float> pos_;
   nn::TransformerEncoder<float> encoder_;
   nn::Linear<float> head_;
-  std::vector<float> inv_one_minus_k_;  // (B) scratch of the clean output
 };
 
-#ifdef SYMFLOW_FM_HAVE_EMLP
 // The single-step representation of a stacked one (`copies` tiles, see tile_signed_perm): its
 // first block, after checking that tiling it gives the stacked one back.
 eq::SignedPerm single_step(const eq::SignedPerm& stacked, int copies, const char* what) {
@@ -197,10 +192,10 @@ class ETransformerVelocity : public VelocityField {
     add_module("etransformer", net_.get());
   }
 
-  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) override {
+  ad::Var<float> forward(ad::Var<float> obs, ad::Var<float> a, ad::Var<float> k) const override {
     ad::Var<float> x = make_tokens(L_, obs, a, temb_.forward(k));  // (B, N, D)
     ad::Var<float> out = chunk_of(L_, net_->forward(x));           // (B, T_p d_act)
-    return clean_ ? clean_to_velocity(out, a, k, inv_one_minus_k_) : out;
+    return clean_ ? clean_to_velocity(out, a, k) : out;
   }
 
  private:
@@ -208,9 +203,7 @@ class ETransformerVelocity : public VelocityField {
   bool clean_;
   nn::SinusoidalTimeEmbedding<float> temb_;
   std::unique_ptr<eq::ETransformerEncoder<float>> net_;
-  std::vector<float> inv_one_minus_k_;
 };
-#endif
 
 }  // namespace
 
@@ -219,7 +212,6 @@ std::unique_ptr<VelocityField> make_transformer_velocity(const TrainConfig& c, i
   return std::make_unique<TransformerVelocity>(obs_size, chunk_size, c, rng);
 }
 
-#ifdef SYMFLOW_FM_HAVE_EMLP
 std::unique_ptr<VelocityField> make_etransformer_velocity(const TrainConfig& c, int obs_size,
                                                           int chunk_size,
                                                           const eq::SignedPerm& obs_rep,
@@ -227,6 +219,5 @@ std::unique_ptr<VelocityField> make_etransformer_velocity(const TrainConfig& c, 
                                                           nn::Rng& rng) {
   return std::make_unique<ETransformerVelocity>(obs_size, chunk_size, c, obs_rep, chunk_rep, rng);
 }
-#endif
 
 }  // namespace symflow::fm

@@ -43,7 +43,7 @@ Linear<T>::Linear(int64_t in, int64_t out, Rng& rng, LinearOptions options)
 }
 
 template <class T>
-ad::Var<T> Linear<T>::forward(ad::Var<T> x, ad::Act act) {
+ad::Var<T> Linear<T>::forward(ad::Var<T> x, ad::Act act) const {
   if (x.shape().rank < 2 || x.shape()[x.shape().rank - 1] != in_)
     throw std::invalid_argument(
         shape_error("Linear::forward", "expected (..., " + std::to_string(in_) + ")", x.shape()));
@@ -66,7 +66,7 @@ MLP<T>::MLP(const std::vector<int64_t>& widths, Rng& rng, MLPOptions options) : 
 }
 
 template <class T>
-ad::Var<T> MLP<T>::forward(ad::Var<T> x) {
+ad::Var<T> MLP<T>::forward(ad::Var<T> x) const {
   for (size_t i = 0; i < layers_.size(); ++i) {
     const bool last = i + 1 == layers_.size();
     x = layers_[i]->forward(x, last && !opt_.activate_last ? ad::Act::kNone : opt_.act);
@@ -83,7 +83,7 @@ RMSNorm<T>::RMSNorm(int64_t dim, double eps) : eps_(eps) {
 }
 
 template <class T>
-ad::Var<T> RMSNorm<T>::forward(ad::Var<T> x) {
+ad::Var<T> RMSNorm<T>::forward(ad::Var<T> x) const {
   return ad::rms_norm(x, param_on(x, *weight_), eps_);
 }
 
@@ -95,7 +95,7 @@ LayerNorm<T>::LayerNorm(int64_t dim, double eps, bool bias) : eps_(eps) {
 }
 
 template <class T>
-ad::Var<T> LayerNorm<T>::forward(ad::Var<T> x) {
+ad::Var<T> LayerNorm<T>::forward(ad::Var<T> x) const {
   ad::Var<T> b = bias_ ? param_on(x, *bias_) : ad::Var<T>{};
   return ad::layer_norm(x, param_on(x, *weight_), b, eps_);
 }
@@ -144,7 +144,7 @@ namespace {
 //   y[b, i] = sin(t_b f_i), y[b, h + i] = cos(t_b f_i)
 //   dt_b += sum_i f_i (dy[b, i] cos(t_b f_i) - dy[b, h + i] sin(t_b f_i))
 template <class T>
-void time_embedding_backward(ad::Tape<T>& tape, int32_t id, void* ctx) {
+void time_embedding_backward(ad::Tape<T>& tape, int32_t id, const void* ctx) {
   const auto* self = static_cast<const SinusoidalTimeEmbedding<T>*>(ctx);
   const ad::Node<T>& n = tape.node(id);
   const ad::Node<T>& in = tape.node(n.in[0]);
@@ -168,15 +168,14 @@ void time_embedding_backward(ad::Tape<T>& tape, int32_t id, void* ctx) {
 }  // namespace
 
 template <class T>
-ad::Var<T> SinusoidalTimeEmbedding<T>::forward(ad::Var<T> t) {
+ad::Var<T> SinusoidalTimeEmbedding<T>::forward(ad::Var<T> t) const {
   const ad::Shape& s = t.shape();
   const bool ok = s.rank == 1 || (s.rank == 2 && s[1] == 1);
   if (!ok)
     throw std::invalid_argument(
         shape_error("SinusoidalTimeEmbedding::forward", "expected t of shape (B) or (B, 1)", s));
   const int64_t B = s[0];
-  ad::Var<T> y = t.tape->custom({t}, {B, dim_}, &time_embedding_backward<T>,
-                                const_cast<SinusoidalTimeEmbedding*>(this));
+  ad::Var<T> y = t.tape->custom({t}, {B, dim_}, &time_embedding_backward<T>, this);
   T* out = t.tape->mutable_value(y);
   const T* tv = t.value();
   for (int64_t b = 0; b < B; ++b) embed(tv[b], out + b * dim_);
@@ -194,7 +193,7 @@ LearnedPositionalEmbedding<T>::LearnedPositionalEmbedding(int64_t tokens, int64_
 }
 
 template <class T>
-ad::Var<T> LearnedPositionalEmbedding<T>::forward(ad::Var<T> x) {
+ad::Var<T> LearnedPositionalEmbedding<T>::forward(ad::Var<T> x) const {
   const ad::Shape& s = x.shape();
   if (s.rank != 3 || s[1] != tokens_ || s[2] != dim_)
     throw std::invalid_argument(shape_error(

@@ -31,9 +31,9 @@ template <class T>
 class Linear : public UnaryModule<T> {
  public:
   Linear(int64_t in, int64_t out, Rng& rng, LinearOptions options = {});
-  ad::Var<T> forward(ad::Var<T> x) override { return forward(x, opt_.act); }
+  ad::Var<T> forward(ad::Var<T> x) const override { return forward(x, opt_.act); }
   // With an activation other than the one in the options.
-  ad::Var<T> forward(ad::Var<T> x, ad::Act act);
+  ad::Var<T> forward(ad::Var<T> x, ad::Act act) const;
 
   int64_t in_features() const { return in_; }
   int64_t out_features() const { return out_; }
@@ -60,7 +60,7 @@ template <class T>
 class MLP : public UnaryModule<T> {
  public:
   MLP(const std::vector<int64_t>& widths, Rng& rng, MLPOptions options = {});
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   int64_t num_layers() const { return static_cast<int64_t>(layers_.size()); }
   Linear<T>& layer(int64_t i) { return *layers_[i]; }
 
@@ -74,7 +74,7 @@ template <class T>
 class RMSNorm : public UnaryModule<T> {
  public:
   explicit RMSNorm(int64_t dim, double eps = 1e-6);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   ad::Param<T>& weight() { return *weight_; }
 
  private:
@@ -88,7 +88,7 @@ template <class T>
 class LayerNorm : public UnaryModule<T> {
  public:
   explicit LayerNorm(int64_t dim, double eps = 1e-5, bool bias = true);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   ad::Param<T>& weight() { return *weight_; }
 
  private:
@@ -119,7 +119,7 @@ template <class T>
 class SinusoidalTimeEmbedding : public UnaryModule<T> {
  public:
   explicit SinusoidalTimeEmbedding(int64_t dim, SinusoidalOptions options = {});
-  ad::Var<T> forward(ad::Var<T> t) override;
+  ad::Var<T> forward(ad::Var<T> t) const override;
   // The embedding of one time value into out (dim), without a tape (for samplers).
   void embed(T t, T* out) const;
   int64_t dim() const { return dim_; }
@@ -136,7 +136,7 @@ template <class T>
 class LearnedPositionalEmbedding : public UnaryModule<T> {
  public:
   LearnedPositionalEmbedding(int64_t tokens, int64_t dim, Rng& rng, double init_std = 0.02);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   ad::Param<T>& weight() { return *weight_; }
 
  private:

@@ -42,12 +42,6 @@ int64_t Module<T>::num_parameters() {
 }
 
 template <class T>
-void Module<T>::train(bool on) {
-  training_ = on;
-  for (auto& [name, child] : children_) child->train(on);
-}
-
-template <class T>
 ad::Param<T>& Module<T>::add_param(const std::string& name, ad::Shape shape) {
   if (name.empty() || name.find('.') != std::string::npos)
     throw std::invalid_argument("Module::add_param: local name '" + name +

@@ -1,5 +1,10 @@
-// Module<T>: the base of every network layer — named parameters collected recursively, a
-// train/eval flag, a visitor over parameters.
+// Module<T>: the base of every network layer — named parameters collected recursively and a
+// visitor over parameters.
+//
+// Model and workspace apart (MuJoCo's mjModel / mjData): forward() is const. It reads the
+// parameters and the structure fixed at construction, and records every per-call buffer on the
+// input's tape (its arena), never in the module, so any number of threads, each with its own
+// tape, may run one module at once (with grad mode off; a training step adds into Param::grad).
 //
 // A module owns its parameters (stable addresses: optimisers and the tape keep pointers to
 // them) and registers its sub-modules, which are its own members (not owned through the
@@ -20,6 +25,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -49,12 +55,6 @@ class Module {
   // Total number of scalar parameters.
   int64_t num_parameters();
 
-  // Train/eval mode, applied recursively (no module of nn behaves differently in eval yet; the
-  // flag is for dropout-like layers and for callers).
-  void train(bool on = true);
-  void eval() { train(false); }
-  bool is_training() const { return training_; }
-
   // Sub-modules in registration order, with their local names.
   const std::vector<std::pair<std::string, Module*>>& children() const { return children_; }
 
@@ -69,7 +69,6 @@ class Module {
   // (local name, parameter); Param::name may hold the full name once parameters() ran.
   std::vector<std::pair<std::string, std::unique_ptr<ad::Param<T>>>> params_;
   std::vector<std::pair<std::string, Module*>> children_;
-  bool training_ = true;
 };
 
 // A module with one input and one output (layers, norms, MLPs, encoder layers), so that a
@@ -77,12 +76,13 @@ class Module {
 template <class T>
 class UnaryModule : public Module<T> {
  public:
-  virtual ad::Var<T> forward(ad::Var<T> x) = 0;
+  virtual ad::Var<T> forward(ad::Var<T> x) const = 0;
 };
 
 // A Var for parameter p on the tape of x (the tape that x was recorded on).
 template <class T>
-ad::Var<T> param_on(ad::Var<T> x, ad::Param<T>& p) {
+ad::Var<T> param_on(ad::Var<T> x, const ad::Param<T>& p) {
+  if (!x.valid()) throw std::invalid_argument("param_on: invalid (default-constructed) Var");
   return x.tape->param(p);
 }
 

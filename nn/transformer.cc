@@ -38,14 +38,14 @@ MultiHeadAttention<T>::MultiHeadAttention(int64_t d_model, int heads, Rng& rng)
 }
 
 template <class T>
-ad::Var<T> MultiHeadAttention<T>::forward(ad::Var<T> x) {
+ad::Var<T> MultiHeadAttention<T>::forward(ad::Var<T> x) const {
   check_tokens("MultiHeadAttention::forward", x.shape(), d_model_);
   ad::Var<T> a = ad::attention(wq_.forward(x), wk_.forward(x), wv_.forward(x), heads_);
   return wo_.forward(a);
 }
 
 template <class T>
-ad::Var<T> MultiHeadAttention<T>::forward(ad::Var<T> x, ad::Var<T> context) {
+ad::Var<T> MultiHeadAttention<T>::forward(ad::Var<T> x, ad::Var<T> context) const {
   check_tokens("MultiHeadAttention::forward (queries)", x.shape(), d_model_);
   check_tokens("MultiHeadAttention::forward (context)", context.shape(), d_model_);
   ad::Var<T> a = ad::attention(wq_.forward(x), wk_.forward(context), wv_.forward(context), heads_);
@@ -54,7 +54,7 @@ ad::Var<T> MultiHeadAttention<T>::forward(ad::Var<T> x, ad::Var<T> context) {
 
 template <class T>
 ad::Var<T> MultiHeadAttention<T>::forward(ad::Var<T> x, ad::Var<T> context,
-                                          ad::Var<T> additive_mask) {
+                                          ad::Var<T> additive_mask) const {
   check_tokens("MultiHeadAttention::forward (queries)", x.shape(), d_model_);
   check_tokens("MultiHeadAttention::forward (context)", context.shape(), d_model_);
   ad::Var<T> a = ad::attention(wq_.forward(x), wk_.forward(context), wv_.forward(context), heads_,
@@ -78,7 +78,7 @@ TransformerEncoderLayer<T>::TransformerEncoderLayer(const TransformerOptions& op
 }
 
 template <class T>
-ad::Var<T> TransformerEncoderLayer<T>::forward(ad::Var<T> x) {
+ad::Var<T> TransformerEncoderLayer<T>::forward(ad::Var<T> x) const {
   check_tokens("TransformerEncoderLayer::forward", x.shape(), opt_.d_model);
   x = ad::add(x, attn_.forward(norm1_->forward(x)));
   ad::Var<T> h = linear1_.forward(norm2_->forward(x), opt_.ffn_act);
@@ -102,7 +102,7 @@ TransformerEncoder<T>::TransformerEncoder(const TransformerOptions& options, Rng
 }
 
 template <class T>
-ad::Var<T> TransformerEncoder<T>::forward(ad::Var<T> x) {
+ad::Var<T> TransformerEncoder<T>::forward(ad::Var<T> x) const {
   for (auto& b : blocks_) x = b->forward(x);
   return norm_ ? norm_->forward(x) : x;
 }

@@ -29,12 +29,12 @@ class MultiHeadAttention : public UnaryModule<T> {
   // PyTorch's nn.MultiheadAttention).
   MultiHeadAttention(int64_t d_model, int heads, Rng& rng);
   // Self-attention: x (B, T, d_model) -> (B, T, d_model).
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   // Cross-attention: queries from x (B, Tq, d_model), keys and values from context
   // (B, Tk, d_model) -> (B, Tq, d_model).
-  ad::Var<T> forward(ad::Var<T> x, ad::Var<T> context);
+  ad::Var<T> forward(ad::Var<T> x, ad::Var<T> context) const;
   // With an additive mask (Tq, Tk) or (B, Tq, Tk) on the scores (a constant).
-  ad::Var<T> forward(ad::Var<T> x, ad::Var<T> context, ad::Var<T> additive_mask);
+  ad::Var<T> forward(ad::Var<T> x, ad::Var<T> context, ad::Var<T> additive_mask) const;
 
   int heads() const { return heads_; }
   int64_t d_model() const { return d_model_; }
@@ -63,7 +63,7 @@ template <class T>
 class TransformerEncoderLayer : public UnaryModule<T> {
  public:
   TransformerEncoderLayer(const TransformerOptions& options, Rng& rng);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
 
   MultiHeadAttention<T>& attn() { return attn_; }
 
@@ -79,7 +79,7 @@ template <class T>
 class TransformerEncoder : public UnaryModule<T> {
  public:
   TransformerEncoder(const TransformerOptions& options, Rng& rng);
-  ad::Var<T> forward(ad::Var<T> x) override;
+  ad::Var<T> forward(ad::Var<T> x) const override;
   int num_layers() const { return static_cast<int>(blocks_.size()); }
   TransformerEncoderLayer<T>& block(int i) { return *blocks_[i]; }
   const TransformerOptions& options() const { return opt_; }

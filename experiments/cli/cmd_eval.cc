@@ -1,6 +1,5 @@
 // `symflow eval`: closed-loop success rate of a trained policy in e or g_r.
 // Built only when flowmatch has its learning core (autodiff and nn present).
-#ifdef SYMFLOW_FM_HAVE_LEARNING
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -52,4 +51,3 @@ symflow::cli::Register reg("eval", [](CLI::App& app) {
 
 }  // namespace
 
-#endif  // SYMFLOW_FM_HAVE_LEARNING

@@ -1,6 +1,5 @@
 // `symflow train`: train a flow-matching policy on a demonstration file.
 // Built only when flowmatch has its learning core (autodiff and nn present).
-#ifdef SYMFLOW_FM_HAVE_LEARNING
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -86,4 +85,3 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
 
 }  // namespace
 
-#endif  // SYMFLOW_FM_HAVE_LEARNING

@@ -147,12 +147,12 @@ TEST(CeresGradientChecker, ShapeOpsAndSignedGather) {
 
 // A test-only op, y = sigmoid(x), whose backward is deliberately wrong (it uses y instead of
 // y (1 - y)). The checker must reject it.
-void wrong_sigmoid_backward(Tape<double>& t, int32_t id, void*) {
+void wrong_sigmoid_backward(Tape<double>& t, int32_t id, const void*) {
   const Node<double>& n = t.node(id);
   Node<double>& x = t.node(n.in[0]);
   for (int64_t e = 0; e < n.shape.numel(); ++e) x.grad[e] += n.grad[e] * n.value[e];
 }
-void right_sigmoid_backward(Tape<double>& t, int32_t id, void*) {
+void right_sigmoid_backward(Tape<double>& t, int32_t id, const void*) {
   const Node<double>& n = t.node(id);
   Node<double>& x = t.node(n.in[0]);
   for (int64_t e = 0; e < n.shape.numel(); ++e)

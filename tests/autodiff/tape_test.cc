@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <span>
+#include <string>
 #include <vector>
 
 #include "autodiff/gradcheck.h"
@@ -171,6 +173,57 @@ float mlp_step(Tape<float>& t, Param<float>& W1, Param<float>& b1, Param<float>&
   Var<float> loss = mse(o, t.constant(y));
   t.backward(loss);
   return t.item(loss);
+}
+
+TEST(Tape, VarFromBeforeClearIsRefused) {
+  Tape<float> tape;
+  const float x[4] = {1, 2, 3, 4};
+  Var<float> old = tape.input(x, {2, 2});
+  Var<float> kept = scale(old, 2.0);
+  EXPECT_FLOAT_EQ(kept.value()[3], 8.0f);
+  tape.clear();
+  // The same ids exist again after re-recording, so only the generation can tell them apart.
+  Var<float> fresh = tape.input(x, {2, 2});
+  Var<float> y = scale(fresh, 3.0);
+  ASSERT_EQ(fresh.id, old.id);
+  ASSERT_EQ(y.id, kept.id);
+  for (Var<float> stale : {old, kept}) {
+    try {
+      (void)stale.value();
+      FAIL() << "a Var from before clear() was read";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("before Tape::clear()"), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(scale(stale, 1.0), std::invalid_argument);
+    EXPECT_THROW(add(stale, fresh), std::invalid_argument);
+    EXPECT_THROW((void)stale.shape(), std::invalid_argument);
+  }
+  EXPECT_FLOAT_EQ(y.value()[3], 12.0f);  // the current generation still works
+}
+
+TEST(Tape, DefaultVarIsRefusedBeforeAnyDereference) {
+  Var<float> none;
+  EXPECT_THROW((void)none.shape(), std::invalid_argument);
+  EXPECT_THROW((void)none.value(), std::invalid_argument);
+  EXPECT_THROW(scale(none, 2.0), std::invalid_argument);
+  EXPECT_THROW(reshape(none, Shape{1}), std::invalid_argument);
+  EXPECT_THROW(matmul(none, none), std::invalid_argument);
+  EXPECT_THROW(sum(none), std::invalid_argument);
+  EXPECT_THROW(softmax(none), std::invalid_argument);
+  const Var<float> list[2] = {none, none};
+  EXPECT_THROW(concat(std::span<const Var<float>>(list, 2), 0), std::invalid_argument);
+}
+
+TEST(Tape, ParamLeafIsReadOnlyAndGradModeOffLeavesTheParamUntouched) {
+  Tape<float> tape;
+  const Param<float> p("w", {3});  // const: a model shared by inference threads
+  tape.set_grad_enabled(false);
+  Var<float> w = tape.param(p);
+  EXPECT_EQ(w.value(), p.value.data());
+  EXPECT_THROW(tape.mutable_value(w), std::invalid_argument);
+  const float* grad_before = p.grad.data();
+  (void)scale(w, 2.0);
+  EXPECT_EQ(p.grad.data(), grad_before);  // nothing reallocated or written
 }
 
 TEST(Tape, ReRecordingTheSameGraphAllocatesNothing) {

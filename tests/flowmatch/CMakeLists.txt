@@ -14,6 +14,8 @@ if(SYMFLOW_FM_HAVE_LEARNING)
   symflow_test(flowmatch_output_test SOURCES output_test.cc LIBS flowmatch TIMEOUT 120)
   symflow_test(flowmatch_fingerprint_test SOURCES fingerprint_test.cc LIBS flowmatch TIMEOUT 120)
   symflow_test(flowmatch_inputs_test SOURCES inputs_test.cc LIBS flowmatch TIMEOUT 60)
+  symflow_test(flowmatch_eval_threads_test SOURCES eval_threads_test.cc LIBS flowmatch
+               TIMEOUT 300 LABELS threads)
 endif()
 if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/transformer_test.cc)
   symflow_test(flowmatch_transformer_test SOURCES transformer_test.cc LIBS flowmatch TIMEOUT 120)

@@ -216,7 +216,7 @@ std::shared_ptr<fm::PolicyModel> train_toy(fm::Method m, const fm::DemoDataset& 
 // A field with no parameters: v(a) = -a, so a(1) = a0 / e exactly.
 class DecayField : public fm::VelocityField {
  public:
-  ad::Var<float> forward(ad::Var<float>, ad::Var<float> a, ad::Var<float>) override {
+  ad::Var<float> forward(ad::Var<float>, ad::Var<float> a, ad::Var<float>) const override {
     return ad::scale(a, -1.0);
   }
 };
@@ -501,7 +501,6 @@ TEST(Policy, RecedingHorizonAndRunFolderOnToyReach) {
   }
 }
 
-#ifdef SYMFLOW_FM_HAVE_EMLP
 // The EMLP velocity of equivnet (equivariance/layers.h): with random weights, mirrored inputs and
 // noise give the mirrored chunk up to float rounding of its change of basis; a plain MLP does not.
 TEST(Sampler, EmlpEquivnetSamplesEquivariantly) {
@@ -527,4 +526,3 @@ TEST(Sampler, EmlpEquivnetSamplesEquivariantly) {
       EXPECT_GT(err, 1e-4);
   }
 }
-#endif

@@ -195,7 +195,6 @@ TEST(TransformerVelocity, FloatGradcheckPlain) {
   EXPECT_GT(float_gradcheck(*f, "transformer"), 40);
 }
 
-#ifdef SYMFLOW_FM_HAVE_EMLP
 TEST(TransformerVelocity, FloatGradcheckEquivariant) {
   OneThread one;
   auto f = build(small_config(fm::Method::kEquivNet, "etransformer"), 2);
@@ -223,7 +222,6 @@ TEST(TransformerVelocity, EquivariantFieldsAreEquivariantPlainIsNot) {
     EXPECT_GT(ep, 1e-2) << output;
   }
 }
-#endif
 
 // output = "clean" means v = (f - a) / max(1 - k, 0.05) for the same network f (same seed, same
 // weights) as output = "velocity", for every field a config can build.
@@ -232,11 +230,9 @@ TEST(VelocityOutput, EveryFieldHonoursTheCleanOutput) {
   std::vector<fm::TrainConfig> configs = {small_config(fm::Method::kBaseline)};
   configs.back().arch = "mlp";
   configs.push_back(small_config(fm::Method::kBaseline));
-#ifdef SYMFLOW_FM_HAVE_EMLP
   configs.push_back(small_config(fm::Method::kEquivNet, "emlp"));
   configs.back().arch = "mlp";
   configs.push_back(small_config(fm::Method::kEquivNet, "etransformer"));
-#endif
   const Inputs in = random_inputs(8, 41);
   for (fm::TrainConfig c : configs) {
     const std::string name = c.arch + "/" + fm::method_name(c.method) + "/" + c.equivnet_arch;
@@ -364,9 +360,7 @@ TEST(TransformerVelocity, LearnsToyReachAndEtransformerTransfers) {
     const char* arch;
   };
   std::vector<Case> cases = {{fm::Method::kBaseline, "average"}};
-#ifdef SYMFLOW_FM_HAVE_EMLP
   cases.push_back({fm::Method::kEquivNet, "etransformer"});
-#endif
   for (const Case& k : cases) {
     fm::Trainer t(reach_config(k.method, k.arch), demos);
     fm::Policy untrained(t.ema_model());
@@ -400,7 +394,6 @@ TEST(TransformerVelocity, LearnsToyReachAndEtransformerTransfers) {
   }
 }
 
-#ifdef SYMFLOW_FM_HAVE_EMLP
 // The equivnet sampler with the equivariant transformer: noise g a0 with the mirrored history
 // gives g times the chunk (untrained random weights, identity normalisers so that raw and
 // normalised units agree); the plain transformer does not.
@@ -488,4 +481,3 @@ TEST(TransformerVelocity, CheckpointRoundTrip) {
     std::filesystem::remove_all(dir);
   }
 }
-#endif

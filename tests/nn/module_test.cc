@@ -80,17 +80,6 @@ TEST(Module, NamesAreDottedPathsAndCountsAdd) {
   EXPECT_EQ(visited, static_cast<int>(ps.size()));
 }
 
-TEST(Module, TrainEvalIsRecursive) {
-  Rng rng(1);
-  TransformerEncoderLayer<float> layer({.d_model = 8, .heads = 2, .ffn = 16}, rng);
-  EXPECT_TRUE(layer.attn().wq().is_training());
-  layer.eval();
-  EXPECT_FALSE(layer.is_training());
-  EXPECT_FALSE(layer.attn().wq().is_training());
-  layer.train();
-  EXPECT_TRUE(layer.attn().wo().is_training());
-}
-
 TEST(Init, SeededAndWithinBounds) {
   Rng a(42), b(42), c(43);
   Linear<float> la(64, 32, a, {.init = LinearInit::kXavierUniform});
