@@ -170,13 +170,17 @@ TEST(GradCheck, ReshapeAndTranspose) {
       gradcheck([&](Tape<double>& t) { return weighted_sum(transpose(t.param(x))); }, {&x}));
   P x3 = make("x3", {2, 3, 4}, 24);
   P x4 = make("x4", {2, 3, 2, 3}, 25);
-  for (auto [a0, a1] : {std::pair{0, 1}, std::pair{1, 2}, std::pair{0, 2}}) {
+  // Axis pairs as std::pair, not structured bindings: Clang 14 (the sanitizer builds) cannot
+  // capture a structured binding in a lambda.
+  for (std::pair<int, int> a : {std::pair{0, 1}, std::pair{1, 2}, std::pair{0, 2}}) {
     expect_pass(gradcheck(
-        [&](Tape<double>& t) { return weighted_sum(transpose(t.param(x3), a0, a1)); }, {&x3}));
+        [&](Tape<double>& t) { return weighted_sum(transpose(t.param(x3), a.first, a.second)); },
+        {&x3}));
   }
-  for (auto [a0, a1] : {std::pair{1, 2}, std::pair{0, 3}, std::pair{2, 3}}) {
+  for (std::pair<int, int> a : {std::pair{1, 2}, std::pair{0, 3}, std::pair{2, 3}}) {
     expect_pass(gradcheck(
-        [&](Tape<double>& t) { return weighted_sum(transpose(t.param(x4), a0, a1)); }, {&x4}));
+        [&](Tape<double>& t) { return weighted_sum(transpose(t.param(x4), a.first, a.second)); },
+        {&x4}));
   }
 }
 
