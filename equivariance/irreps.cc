@@ -44,66 +44,116 @@ bool is_irreducible_signature(double e, double fs, IrrepType* type) {
 // of this file is chosen, so that it depends on the candidates' order and values only, not on the
 // choices of an eigensolver or of random draws.
 //
-// Each candidate is an n x d block whose part orthogonal to the blocks accepted so far always
-// satisfies R^T R = c I (d = 1 vectors, or intertwiners D -> rho); its size is c = |R|_F^2 / d.
-// Repeatedly the largest remaining candidate is accepted (of those within a relative 1e-9 of the
-// largest, the first: exact ties, which signed permutations produce everywhere, are broken by
-// position, never by rounding), orthogonalised again against the accepted blocks, normalised,
-// and removed from every other candidate. `fixed` blocks (orthonormal) are removed first and not
-// returned. Returns `count` orthonormal blocks in candidate order (not acceptance order), and in
-// *rest the largest c left over (0 when every candidate was used). Throws, naming `who`, if
-// fewer than `count` candidates are independent.
-std::vector<Eigen::MatrixXd> pivoted_gram_schmidt(std::vector<Eigen::MatrixXd> cand,
-                                                  const std::vector<Eigen::MatrixXd>& fixed,
-                                                  int count, const std::string& who,
-                                                  double* rest = nullptr) {
-  const size_t nc = cand.size();
-  const Eigen::Index d = nc ? cand[0].cols() : 1;
-  auto size_of = [d](const Eigen::MatrixXd& R) { return R.squaredNorm() / double(d); };
-  auto remove = [](Eigen::MatrixXd& R, const Eigen::MatrixXd& U) { R -= U * (U.transpose() * R); };
-  std::vector<double> c(nc);
+// Candidate k is the n x d block of columns [k d, k d + d) of `cand`; its part orthogonal to the
+// blocks accepted so far always satisfies R^T R = c I (d = 1 vectors, or intertwiners
+// D -> rho), and c = |R|_F^2 / d is its size. Repeatedly the largest remaining candidate is
+// accepted (of those within a relative 1e-9 of the largest, the first: exact ties, which signed
+// permutations produce everywhere, are broken by position, never by rounding), orthogonalised
+// again against the accepted blocks, normalised, and removed from every other candidate. The
+// columns of `fixed` (orthonormal) are removed first and not returned. Returns `count`
+// orthonormal blocks side by side (n x count d) in candidate order (not acceptance order), and
+// in *rest the largest c left over. Throws, naming `who`, if fewer than `count` candidates are
+// independent.
+Eigen::MatrixXd pivoted_gram_schmidt(Eigen::MatrixXd cand, int d, const Eigen::MatrixXd& fixed,
+                                     int count, const std::string& who, double* rest = nullptr) {
+  const Eigen::Index n = cand.rows();
+  Eigen::Index blocks = cand.cols() / d;
+  auto size_of = [&](Eigen::Index k) { return cand.middleCols(k * d, d).squaredNorm() / d; };
+  std::vector<Eigen::Index> origin(static_cast<size_t>(blocks));  // stored block -> candidate index
   double scale = 0;
-  for (size_t k = 0; k < nc; ++k) {
-    scale = std::max(scale, size_of(cand[k]));
-    for (const Eigen::MatrixXd& U : fixed) remove(cand[k], U);
-    c[k] = size_of(cand[k]);
+  for (Eigen::Index k = 0; k < blocks; ++k) {
+    origin[size_t(k)] = k;
+    scale = std::max(scale, size_of(k));
   }
+  if (fixed.cols() > 0) cand -= fixed * (fixed.transpose() * cand);
   const double negligible = 1e-20 * std::max(scale, 1e-300);
   const double independent = 1e-10 * scale;
-  std::vector<char> live(nc);
-  for (size_t k = 0; k < nc; ++k) live[k] = c[k] > negligible;
-  std::vector<std::pair<size_t, Eigen::MatrixXd>> accepted;
+  std::vector<double> c(static_cast<size_t>(blocks));  // 0: used or negligible
+  for (Eigen::Index k = 0; k < blocks; ++k) {
+    const double ck = size_of(k);
+    c[size_t(k)] = ck > negligible ? ck : 0.0;
+  }
+  // Drops the dead blocks, keeping the order of the live ones.
+  auto compact = [&] {
+    Eigen::Index kept = 0;
+    for (Eigen::Index k = 0; k < blocks; ++k) {
+      if (c[size_t(k)] == 0.0) continue;
+      if (k != kept) cand.middleCols(kept * d, d) = cand.middleCols(k * d, d);
+      origin[size_t(kept)] = origin[size_t(k)];
+      c[size_t(kept)] = c[size_t(k)];
+      ++kept;
+    }
+    blocks = kept;
+    origin.resize(size_t(kept));
+    c.resize(size_t(kept));
+    cand.conservativeResize(Eigen::NoChange, kept * d);
+  };
+  compact();
+  // The rows where a block is non-zero (signed permutations give sparse candidates: removing a
+  // sparse block only touches its rows, and exact zeros stay exact).
+  auto support = [n](const Eigen::MatrixXd& U) {
+    std::vector<Eigen::Index> rows;
+    for (Eigen::Index i = 0; i < n; ++i)
+      if ((U.row(i).array() != 0.0).any()) rows.push_back(i);
+    return rows;
+  };
+  Eigen::MatrixXd Q(n, Eigen::Index(count) * d);             // accepted blocks, in acceptance order
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> order;  // (candidate, column block of Q)
   for (int step = 0; step < count; ++step) {
     double best = 0;
-    for (size_t k = 0; k < nc; ++k)
-      if (live[k]) best = std::max(best, c[k]);
+    for (double ck : c) best = std::max(best, ck);
     if (!(best > independent))
       throw std::runtime_error(who + ": found " + std::to_string(step) + " of " +
                                std::to_string(count) + " independent basis elements");
     size_t pick = 0;
-    while (!(live[pick] && c[pick] >= best * (1.0 - 1e-9))) ++pick;
-    Eigen::MatrixXd U = std::move(cand[pick]);
-    live[pick] = 0;
-    for (const Eigen::MatrixXd& F : fixed) remove(U, F);
-    for (const auto& a : accepted) remove(U, a.second);
-    U /= std::sqrt(size_of(U));
-    for (size_t k = 0; k < nc; ++k) {
-      if (!live[k]) continue;
-      remove(cand[k], U);
-      c[k] = size_of(cand[k]);
-      live[k] = c[k] > negligible;
+    while (!(c[pick] > 0.0 && c[pick] >= best * (1.0 - 1e-9))) ++pick;
+    Eigen::MatrixXd U = cand.middleCols(Eigen::Index(pick) * d, d);
+    if (fixed.cols() > 0) U -= fixed * (fixed.transpose() * U);
+    // Orthogonal again to the accepted blocks (removing them from every candidate leaves
+    // rounding errors): A^T U over U's rows, then only the blocks it overlaps.
+    std::vector<Eigen::Index> rows = support(U);
+    if (step > 0) {
+      const auto A = Q.leftCols(Eigen::Index(step) * d);
+      Eigen::MatrixXd w = Eigen::MatrixXd::Zero(A.cols(), d);
+      for (Eigen::Index i : rows) w += A.row(i).transpose() * U.row(i);
+      for (Eigen::Index a = 0; a < A.cols(); ++a)
+        if ((w.row(a).array() != 0.0).any()) U -= A.col(a) * w.row(a);
+      rows = support(U);
     }
-    accepted.emplace_back(pick, std::move(U));
+    U /= std::sqrt(U.squaredNorm() / d);
+    Q.middleCols(Eigen::Index(step) * d, d) = U;
+    order.emplace_back(origin[pick], Eigen::Index(step));
+    c[pick] = 0.0;  // used
+    // Remove U from every live candidate: W = U^T cand over U's rows, cand -= U W on them.
+    Eigen::MatrixXd W = Eigen::MatrixXd::Zero(d, cand.cols());
+    if (Eigen::Index(rows.size()) * 4 < n) {
+      for (Eigen::Index i : rows) W.noalias() += U.row(i).transpose() * cand.row(i);
+      for (Eigen::Index i : rows) cand.row(i).noalias() -= U.row(i) * W;
+    } else {
+      W.noalias() = U.transpose() * cand;
+      cand.noalias() -= U * W;
+    }
+    int dead = 0;
+    for (Eigen::Index k = 0; k < blocks; ++k) {
+      if (c[size_t(k)] == 0.0) {
+        ++dead;
+        continue;
+      }
+      if (!(W.middleCols(k * d, d).array() != 0.0).any()) continue;  // untouched
+      const double ck = size_of(k);
+      c[size_t(k)] = ck > negligible ? ck : 0.0;
+      dead += c[size_t(k)] == 0.0;
+    }
+    if (dead * 2 > blocks) compact();
   }
   if (rest) {
     *rest = 0;
-    for (size_t k = 0; k < nc; ++k)
-      if (live[k]) *rest = std::max(*rest, c[k]);
+    for (double ck : c) *rest = std::max(*rest, ck);
   }
-  std::sort(accepted.begin(), accepted.end(),
-            [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::vector<Eigen::MatrixXd> out;
-  for (auto& a : accepted) out.push_back(std::move(a.second));
+  std::sort(order.begin(), order.end());
+  Eigen::MatrixXd out(n, Eigen::Index(count) * d);
+  for (size_t k = 0; k < order.size(); ++k)
+    out.middleCols(Eigen::Index(k) * d, d) = Q.middleCols(order[k].second * d, d);
   return out;
 }
 
@@ -111,13 +161,8 @@ std::vector<Eigen::MatrixXd> pivoted_gram_schmidt(std::vector<Eigen::MatrixXd> c
 // Gram-Schmidt of the projections P e_j (P = Q Q^T, which does not depend on the basis Q the
 // eigensolver happened to return) of the unit vectors in index order.
 Eigen::MatrixXd canonical_span_basis(const Eigen::MatrixXd& Q, const std::string& who) {
-  const Eigen::MatrixXd P = Q * Q.transpose();
-  std::vector<Eigen::MatrixXd> cand;
-  for (Eigen::Index j = 0; j < P.cols(); ++j) cand.push_back(P.col(j));
-  std::vector<Eigen::MatrixXd> cols = pivoted_gram_schmidt(std::move(cand), {}, int(Q.cols()), who);
-  Eigen::MatrixXd B(Q.rows(), Q.cols());
-  for (size_t k = 0; k < cols.size(); ++k) B.col(Eigen::Index(k)) = cols[k];
-  return B;
+  return pivoted_gram_schmidt(Q * Q.transpose(), 1, Eigen::MatrixXd(Q.rows(), 0), int(Q.cols()),
+                              who);
 }
 
 // Orthonormal (Frobenius) basis of End_G(D), e elements, whose first element is I / sqrt(d): the
@@ -128,26 +173,26 @@ std::vector<Eigen::MatrixXd> endomorphism_basis(const Representation& D, int e) 
   const int d = D.dim();
   const int n = D.group()->order();
   const std::string who = "irreps of " + D.group()->name() + ": End_G(" + D.name() + ")";
-  std::vector<Eigen::MatrixXd> cand(size_t(d) * d, Eigen::MatrixXd::Zero(d * d, 1));
+  Eigen::MatrixXd cand = Eigen::MatrixXd::Zero(d * d, d * d);
   for (int g = 0; g < n; ++g) {
     const Eigen::MatrixXd Dg = D.matrix(g);
     for (int s = 0; s < d; ++s)
       for (int r = 0; r < d; ++r) {
         // D(g) E_rs D(g)^T = D(g)[:, r] D(g)[:, s]^T, vectorised column-major.
         const Eigen::MatrixXd A = Dg.col(r) * Dg.col(s).transpose() / double(n);
-        cand[size_t(s) * d + r] += Eigen::Map<const Eigen::VectorXd>(A.data(), d * d);
+        cand.col(s * d + r) += Eigen::Map<const Eigen::VectorXd>(A.data(), d * d);
       }
   }
   const Eigen::MatrixXd eye = Eigen::MatrixXd::Identity(d, d) / std::sqrt(double(d));
   const Eigen::MatrixXd id = Eigen::Map<const Eigen::VectorXd>(eye.data(), d * d);
   double rest = 0;
-  std::vector<Eigen::MatrixXd> cols =
-      pivoted_gram_schmidt(std::move(cand), {id}, e - 1, who, &rest);
+  const Eigen::MatrixXd cols = pivoted_gram_schmidt(std::move(cand), 1, id, e - 1, who, &rest);
   if (rest > 1e-10)
     throw std::runtime_error(who + " has dimension above " + std::to_string(e) +
                              ", the characters say " + std::to_string(e));
   std::vector<Eigen::MatrixXd> basis{eye};
-  for (const auto& c : cols) basis.push_back(Eigen::Map<const Eigen::MatrixXd>(c.data(), d, d));
+  for (Eigen::Index k = 0; k < cols.cols(); ++k)
+    basis.push_back(Eigen::Map<const Eigen::MatrixXd>(cols.col(k).data(), d, d));
   return basis;
 }
 
@@ -309,16 +354,22 @@ const IsotypicDecomposition& isotypic_decomposition(const Representation& rho) {
     // T[:, s] = (1/|G|) sum_g rho(g)[:, j] D(g)[s, r]. They span every copy of D in rho; pivoted
     // Gram-Schmidt picks m orthogonal copies without random draws or eigensolvers, so the copies
     // (their signs included) are fixed by rho alone.
-    std::vector<Eigen::MatrixXd> cand(size_t(n) * d, Eigen::MatrixXd::Zero(n, d));
+    // Candidate k = j d + r is columns [k d, k d + d) of cand.
+    Eigen::MatrixXd cand = Eigen::MatrixXd::Zero(n, Eigen::Index(n) * d * d);
     for (int g = 0; g < G.order(); ++g) {
       const Eigen::MatrixXd Rg = rho.matrix(g);
       const Eigen::MatrixXd Dg = ir.rep.matrix(g) / double(G.order());
       for (int j = 0; j < n; ++j)
-        for (int r = 0; r < d; ++r) cand[size_t(j) * d + r] += Rg.col(j) * Dg.col(r).transpose();
+        for (int r = 0; r < d; ++r)
+          for (int s = 0; s < d; ++s)
+            if (Dg(s, r) != 0.0)
+              cand.col((Eigen::Index(j) * d + r) * d + s) += Dg(s, r) * Rg.col(j);
     }
-    const std::vector<Eigen::MatrixXd> copies = pivoted_gram_schmidt(
-        std::move(cand), {}, m, "isotypic_decomposition of '" + rho.name() + "', " + ir.rep.name());
-    for (const Eigen::MatrixXd& U : copies) {
+    const Eigen::MatrixXd copies =
+        pivoted_gram_schmidt(std::move(cand), d, Eigen::MatrixXd(n, 0), m,
+                             "isotypic_decomposition of '" + rho.name() + "', " + ir.rep.name());
+    for (int k = 0; k < m; ++k) {
+      const auto U = copies.middleCols(Eigen::Index(k) * d, d);
       // U^T U = I for an isometric intertwiner (the copies are orthonormal blocks).
       if ((U.transpose() * U - Eigen::MatrixXd::Identity(d, d)).cwiseAbs().maxCoeff() > 1e-8)
         throw std::runtime_error("isotypic_decomposition of '" + rho.name() +
