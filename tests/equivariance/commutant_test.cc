@@ -5,8 +5,7 @@
 #include <ceres/ceres.h>
 #include <gtest/gtest.h>
 
-#include <random>
-
+#include "common/rng.h"
 #include "equivariance/irreps.h"
 #include "equivariance/rep_parser.h"
 
@@ -105,15 +104,14 @@ class ProjectionCost : public ceres::CostFunction {
 };
 
 TEST(Commutant, CeresProjectionEqualsGroupAverage) {
-  std::mt19937_64 rng(7);
-  std::normal_distribution<double> nd;
+  symflow::Rng rng(7);
   for (const auto& c : kCases) {
     auto G = group_by_name(c.group);
     auto in = parse_representation(G, c.in);
     auto out = parse_representation(G, c.out);
     auto b = commutant_basis(in, out);
     Eigen::MatrixXd X(out.dim(), in.dim());
-    for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = nd(rng);
+    for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = symflow::standard_normal(rng);
     Eigen::MatrixXd B = b->dense();
     std::vector<double> coef(b->size(), 0.0);
     ceres::Problem problem;

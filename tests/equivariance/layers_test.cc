@@ -6,9 +6,9 @@
 #include <gtest/gtest.h>
 
 #include <functional>
-#include <random>
 
 #include "autodiff/gradcheck.h"
+#include "common/rng.h"
 #include "equivariance/check.h"
 #include "equivariance/commutant.h"
 #include "equivariance/irreps.h"
@@ -27,10 +27,9 @@ double max_abs(const RowMat& M) {
 }
 
 RowMat random_rows(int rows, int n, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> nd;
+  symflow::Rng rng(seed);
   RowMat X(rows, n);
-  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = nd(rng);
+  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = symflow::standard_normal(rng);
   return X;
 }
 
