@@ -1,6 +1,6 @@
 # equivariance: finite groups, representations, irreps, the commutant solver, and (when the
 # autodiff and nn libraries exist) the equivariant layers.
-set(_eq_sources group.cc representation.cc irreps.cc commutant.cc rep_parser.cc)
+set(_eq_sources group.cc representation.cc irreps.cc commutant.cc rep_parser.cc rep_json.cc)
 set(_eq_public Eigen3::Eigen)
 if(TARGET autodiff AND TARGET nn)
   list(APPEND _eq_sources fourier.cc layers.cc basis_fingerprint.cc)
@@ -8,7 +8,7 @@ if(TARGET autodiff AND TARGET nn)
 endif()
 symflow_library(equivariance SOURCES ${_eq_sources}
   PUBLIC ${_eq_public}
-  PRIVATE symflow_dep::suitesparse)
+  PRIVATE symflow_dep::suitesparse nlohmann_json::nlohmann_json)
 # GCC 12's avx512fintrin.h initialises its "undefined" vectors from themselves (__Y = __Y), so
 # every Eigen reduction inlined with -march=native on an AVX-512 machine raises a false
 # -Wmaybe-uninitialized inside the compiler's own header (GCC bug 105593).

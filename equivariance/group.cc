@@ -1,6 +1,8 @@
 #include "equivariance/group.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <deque>
 #include <map>
 #include <stdexcept>
@@ -311,28 +313,50 @@ GroupPtr direct_product(const GroupPtr& a, const GroupPtr& b) {
   return Group::from_table(a->name() + "x" + b->name(), n, std::move(table), std::move(gens));
 }
 
-GroupPtr group_by_name(const std::string& name) {
+GroupPtr group_by_name(const std::string& name, int max_order) {
+  auto too_large = [&](const std::string& what, int64_t order) {
+    if (order > max_order)
+      throw std::invalid_argument("group '" + name + "': " + what + " has order " +
+                                  std::to_string(order) + ", above the limit of " +
+                                  std::to_string(max_order) + " (--max-order)");
+  };
+  if (std::count(name.begin(), name.end(), 'x') > 15)
+    throw std::invalid_argument("group '" + name.substr(0, 40) + (name.size() > 40 ? "..." : "") +
+                                "': more than 16 factors");
   auto x = name.find('x');
-  if (x != std::string::npos)
-    return direct_product(group_by_name(name.substr(0, x)), group_by_name(name.substr(x + 1)));
+  if (x != std::string::npos) {
+    GroupPtr a = group_by_name(name.substr(0, x), max_order);
+    GroupPtr b = group_by_name(name.substr(x + 1), max_order);
+    too_large("the product", int64_t(a->order()) * b->order());
+    return direct_product(a, b);
+  }
   if (name == "K4" || name == "Klein" || name == "V4") return klein_four();
+  // The order: decimal digits only (no sign, no spaces), at most 9 of them.
   auto number = [&](size_t from) {
     if (from >= name.size()) throw std::invalid_argument("group '" + name + "': missing order");
-    size_t used = 0;
-    int n = 0;
-    try {
-      n = std::stoi(name.substr(from), &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != name.size() - from)
-      throw std::invalid_argument("group '" + name + "': '" + name.substr(from) +
-                                  "' is not a number");
-    return n;
+    const std::string digits = name.substr(from);
+    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
+      throw std::invalid_argument("group '" + name + "': '" + digits + "' is not a number");
+    return std::stoi(digits);
   };
-  if (!name.empty() && name[0] == 'C') return cyclic(number(1));
-  if (!name.empty() && name[0] == 'D') return dihedral(number(1));
-  if (!name.empty() && name[0] == 'S') return symmetric(number(1));
+  if (!name.empty() && name[0] == 'C') {
+    const int n = number(1);
+    too_large(name, n);
+    return cyclic(n);
+  }
+  if (!name.empty() && name[0] == 'D') {
+    const int n = number(1);
+    too_large(name, 2 * int64_t(n));
+    return dihedral(n);
+  }
+  if (!name.empty() && name[0] == 'S') {
+    const int n = number(1);
+    int64_t factorial = 1;  // n!, exact up to 20!, saturated above
+    for (int k = 2; k <= n && factorial < INT64_MAX; ++k)
+      factorial = factorial > INT64_MAX / k ? INT64_MAX : factorial * k;
+    too_large(name + " (" + std::to_string(n) + "!" + (n > 20 ? " > 2^63)" : ")"), factorial);
+    return symmetric(n);
+  }
   throw std::invalid_argument("group '" + name +
                               "': unknown; use C<n>, D<n>, K4, S<n> or products like C2xC2");
 }

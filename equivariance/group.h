@@ -97,7 +97,8 @@ GroupPtr symmetric(int n);  // S_n: s0 = (0 1), s1 = (0 1 ... n-1)
 GroupPtr direct_product(const GroupPtr& a, const GroupPtr& b);  // generators of a, then of b
 
 // Parses a group name: "C2", "C<n>", "D<n>", "K4" (or "Klein"), "S<n>", and direct products
-// joined by 'x' ("C2xC2", "D4xC2"). Throws std::invalid_argument naming the bad part.
-GroupPtr group_by_name(const std::string& name);
+// joined by 'x' ("C2xC2", "D4xC2"). Throws std::invalid_argument naming the bad part, or a group
+// (or factor) of more than max_order elements before building it.
+GroupPtr group_by_name(const std::string& name, int max_order = Group::kDefaultMaxOrder);
 
 }  // namespace symflow::eq

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace symflow::eq {
@@ -274,15 +275,19 @@ Representation direct_sum(const std::vector<Representation>& reps) {
   const GroupPtr& G = reps[0].group();
   bool all_sp = true;
   std::string name;
-  int dim = 0;
+  int64_t dim64 = 0;
   for (const auto& r : reps) {
     if (r.group() != G)
       throw std::invalid_argument("direct_sum: '" + r.name() + "' belongs to " + r.group()->name() +
                                   ", '" + reps[0].name() + "' to " + G->name());
     all_sp &= r.is_signed_perm();
     name += (name.empty() ? "" : "+") + r.name();
-    dim += r.dim();
+    dim64 += r.dim();
+    if (dim64 > std::numeric_limits<int>::max())
+      throw std::invalid_argument("direct_sum: the dimension exceeds " +
+                                  std::to_string(std::numeric_limits<int>::max()));
   }
+  const int dim = static_cast<int>(dim64);
   const int ng = G->num_generators();
   if (all_sp) {
     std::vector<SignedPerm> gens(ng);
@@ -324,6 +329,10 @@ Representation tensor(const Representation& a, const Representation& b) {
   if (a.group() != b.group())
     throw std::invalid_argument("tensor: '" + a.name() + "' and '" + b.name() +
                                 "' belong to different groups");
+  if (int64_t(a.dim()) * b.dim() > std::numeric_limits<int>::max())
+    throw std::invalid_argument("tensor: '" + a.name() + "' * '" + b.name() + "' has dimension " +
+                                std::to_string(int64_t(a.dim()) * b.dim()) + ", above " +
+                                std::to_string(std::numeric_limits<int>::max()));
   const GroupPtr& G = a.group();
   std::string name = "(" + a.name() + ")*(" + b.name() + ")";
   const int ng = G->num_generators();
