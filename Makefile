@@ -16,8 +16,10 @@ configure: deps
 build: configure
 	cmake --build $(BUILD) -j $(JOBS)
 
+# OpenMP threads sleep instead of spinning while they wait (results do not depend on it): CTest
+# runs two 2-thread tests at once on 2 cores, and spinning barriers then slow them 10-40x.
 test: build
-	cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --timeout 900
+	cd $(BUILD) && OMP_WAIT_POLICY=$${OMP_WAIT_POLICY:-passive} ctest --output-on-failure -j $(JOBS) --timeout 900
 
 demo: build
 	$(BUILD)/experiments/symflow reproduce table1 --budget $(BUDGET) --out $(OUT)
