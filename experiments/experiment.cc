@@ -131,13 +131,22 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
   res.final_loss = tr.final_loss;
 
   t = now_seconds();
-  fm::EvalOptions eo;
-  eo.episodes = budget_.eval_episodes;
-  eo.seed = 0;  // the same evaluation episodes for every method and seed (paired comparison)
-  eo.config = sims::Config::kE;
-  res.e = fm::evaluate(run_dir.string(), eo);
-  eo.config = sims::Config::kGr;
-  res.gr = fm::evaluate(run_dir.string(), eo);
+  // Each evaluation's record names the configuration and seed it was run with, taken from the
+  // options evaluate() received.
+  auto evaluate_in = [&](sims::Config config, nlohmann::json& record) {
+    fm::EvalOptions eo;
+    eo.episodes = budget_.eval_episodes;
+    eo.seed = 0;  // the same evaluation episodes for every method and seed (paired comparison)
+    eo.config = config;
+    fm::EvalResult r = fm::evaluate(run_dir.string(), eo);
+    record = r.to_json();
+    record["config"] = sims::config_name(eo.config);
+    record["seed"] = eo.seed;
+    return r;
+  };
+  nlohmann::json eval_e, eval_gr;
+  res.e = evaluate_in(sims::Config::kE, eval_e);
+  res.gr = evaluate_in(sims::Config::kGr, eval_gr);
   res.eval_seconds = now_seconds() - t;
 
   std::fprintf(stderr, "[%s] %-40s e %.2f  g_r %.2f  (train %.1f s, eval %.1f s)\n",
@@ -154,8 +163,8 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
                                         {"success_e", res.e.success_rate},
                                         {"success_g_r", res.gr.success_rate},
                                         {"success_total", res.total()},
-                                        {"eval_e", res.e.to_json()},
-                                        {"eval_g_r", res.gr.to_json()},
+                                        {"eval_e", eval_e},
+                                        {"eval_g_r", eval_gr},
                                         {"train_steps", tr.steps},
                                         {"final_loss", tr.final_loss},
                                         {"val_loss", tr.val_loss},

@@ -1,14 +1,26 @@
 // The smoke budget of every experiment, end to end: collect, train, evaluate, tables, figures,
-// renders. It checks that every output exists and parses, not the numbers (smoke numbers mean
-// nothing).
+// renders. It checks that every output exists and parses, that every success rate and score is
+// within its bounds and consistent with the per-episode records, that each cell was evaluated in
+// both e and g_r (records named by the options they ran with) on the budget's number of episodes,
+// and (by re-evaluating a run folder) that the recorded evaluations are the real ones. Not the
+// values: smoke numbers mean nothing.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <regex>
+#include <set>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "experiments/experiment.h"
 #include "flowmatch/dataset.h"
+#include "flowmatch/evaluate.h"
+#include "sims/env.h"
+#include "tests/support/scratch.h"
 
 namespace fs = std::filesystem;
 using namespace symflow;
@@ -39,30 +51,142 @@ void expect_table(const fs::path& stem, size_t min_rows) {
   EXPECT_NE(slurp(stem.string() + ".svg").find("<svg"), std::string::npos);
 }
 
-// Every line of metrics.jsonl parses and carries both success rates in [0, 1].
-size_t expect_metrics(const fs::path& dir) {
-  std::ifstream in(dir / "metrics.jsonl");
-  std::string line;
-  size_t n = 0;
-  while (std::getline(in, line)) {
-    auto j = nlohmann::json::parse(line);
-    EXPECT_GE(j.at("success_e").get<double>(), 0.0);
-    EXPECT_LE(j.at("success_g_r").get<double>(), 1.0);
-    ++n;
-  }
-  EXPECT_GT(n, 0u) << dir;
-  auto cfg = nlohmann::json::parse(slurp(dir / "config.json"));
-  EXPECT_EQ(cfg.at("budget").at("name"), "smoke");
-  return n;
+// A success rate or score: in [0, 1] (every task's reward, hence its score, is in [0, 1]).
+void expect_unit(double v, const std::string& what) {
+  EXPECT_GE(v, 0.0) << what;
+  EXPECT_LE(v, 1.0) << what;
 }
 
-// Each test has its own folder (CTest runs them as separate processes, possibly at once).
+// One evaluation record (EvalResult::to_json): `n` episodes, each counted once, every number
+// within its bounds and the summaries equal to what the per-episode lists give.
+void expect_eval(const nlohmann::json& ev, int n, int max_steps, const std::string& what) {
+  SCOPED_TRACE(what);
+  ASSERT_EQ(ev.at("episodes").get<int>(), n);
+  const auto success = ev.at("success").get<std::vector<int>>();
+  const auto steps = ev.at("steps").get<std::vector<int>>();
+  const auto score = ev.at("score").get<std::vector<double>>();
+  ASSERT_EQ(success.size(), size_t(n));
+  ASSERT_EQ(steps.size(), size_t(n));
+  ASSERT_EQ(score.size(), size_t(n));
+  int successes = 0;
+  double step_sum = 0, score_sum = 0;
+  for (int i = 0; i < n; ++i) {
+    EXPECT_TRUE(success[i] == 0 || success[i] == 1) << "episode " << i;
+    EXPECT_GE(steps[i], 1) << "episode " << i;
+    EXPECT_LE(steps[i], max_steps) << "episode " << i;
+    expect_unit(score[i], "score of episode " + std::to_string(i));
+    successes += success[i];
+    step_sum += steps[i];
+    score_sum += score[i];
+  }
+  const double p = ev.at("success_rate").get<double>();
+  EXPECT_EQ(ev.at("successes").get<int>(), successes);
+  EXPECT_DOUBLE_EQ(p, double(successes) / n);
+  expect_unit(p, "success_rate");
+  EXPECT_NEAR(ev.at("std_error").get<double>(), std::sqrt(p * (1 - p) / n), 1e-12);
+  const double lo = ev.at("ci95_low").get<double>(), hi = ev.at("ci95_high").get<double>();
+  EXPECT_GE(lo, 0.0);
+  EXPECT_LE(lo, p);
+  EXPECT_GE(hi, p);
+  EXPECT_LE(hi, 1.0);
+  EXPECT_NEAR(ev.at("mean_steps").get<double>(), step_sum / n, 1e-9);
+  EXPECT_NEAR(ev.at("mean_score").get<double>(), score_sum / n, 1e-12);
+  expect_unit(ev.at("mean_score").get<double>(), "mean_score");
+}
+
+// metrics.jsonl: `cells` records, one per distinct cell, each with both configurations
+// evaluated on `episodes` episodes (eval_e, eval_g_r) and every success number in bounds and
+// consistent with its evaluation record. Returns the records.
+std::vector<nlohmann::json> expect_metrics(const fs::path& dir, size_t cells, int episodes) {
+  SCOPED_TRACE((dir / "metrics.jsonl").string());
+  std::ifstream in(dir / "metrics.jsonl");
+  std::string line;
+  std::vector<nlohmann::json> records;
+  std::set<std::string> distinct;
+  while (std::getline(in, line)) {
+    const auto j = nlohmann::json::parse(line);
+    const std::string cell =
+        j.at("task").get<std::string>() + "/" + j.at("variant").get<std::string>() + "/" +
+        j.at("demo_configs").get<std::string>() + "/" + std::to_string(j.at("demos").get<int>()) +
+        "/" + j.at("method").get<std::string>() + "/" + std::to_string(j.at("seed").get<int>());
+    SCOPED_TRACE(cell);
+    EXPECT_TRUE(distinct.insert(cell).second) << "cell recorded twice";
+    EXPECT_EQ(j.at("budget"), "smoke");
+    const int max_steps =
+        sims::make_env(j.at("task").get<std::string>(), j.at("variant").get<std::string>())
+            ->max_steps();
+    for (const char* c : {"e", "g_r"}) {
+      const nlohmann::json& ev = j.at(std::string("eval_") + c);
+      // Named by the options the evaluation ran with: each configuration evaluated, once.
+      EXPECT_EQ(ev.at("config"), c);
+      EXPECT_EQ(ev.at("seed"), 0);
+      expect_eval(ev, episodes, max_steps, std::string("eval_") + c);
+      const double rate = j.at(std::string("success_") + c).get<double>();
+      expect_unit(rate, std::string("success_") + c);
+      EXPECT_EQ(rate, ev.at("success_rate").get<double>()) << c;
+    }
+    const double total = j.at("success_total").get<double>();
+    expect_unit(total, "success_total");
+    EXPECT_DOUBLE_EQ(total,
+                     0.5 * (j.at("success_e").get<double>() + j.at("success_g_r").get<double>()));
+    EXPECT_GT(j.at("train_steps").get<int64_t>(), 0);
+    records.push_back(j);
+  }
+  EXPECT_EQ(records.size(), cells);
+  auto cfg = nlohmann::json::parse(slurp(dir / "config.json"));
+  EXPECT_EQ(cfg.at("budget").at("name"), "smoke");
+  return records;
+}
+
+// Every number in a table's result columns (all but the labels and the paper's numbers) is a
+// success rate, a score or a spread of them: in [0, 1].
+void expect_table_numbers_in_unit_range(const fs::path& stem) {
+  SCOPED_TRACE(stem.string());
+  const auto rows = nlohmann::json::parse(slurp(stem.string() + ".json"));
+  const std::regex number(R"([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)");
+  int checked = 0;
+  for (const auto& row : rows)
+    for (auto it = row.begin(); it != row.end(); ++it) {
+      const std::string& col = it.key();
+      if (col == "method" || col == "data" || col == "demos" || col.rfind("paper", 0) == 0)
+        continue;
+      const std::string cell = it->get<std::string>();
+      int in_cell = 0;
+      for (std::sregex_iterator m(cell.begin(), cell.end(), number), e; m != e; ++m, ++in_cell)
+        expect_unit(std::stod(m->str()), col + ": '" + cell + "'");
+      EXPECT_GT(in_cell, 0) << col << ": '" << cell << "' has no number";
+      checked += in_cell;
+    }
+  EXPECT_GT(checked, 0);
+}
+
+// Re-evaluates a run folder in e and in g_r: each must be exactly the evaluation the metrics
+// recorded under its name (evaluation is deterministic and independent of the thread count).
+void expect_reevaluation_matches(const fs::path& run_dir, const nlohmann::json& record,
+                                 int episodes) {
+  SCOPED_TRACE(run_dir.string());
+  for (const sims::Config config : {sims::Config::kE, sims::Config::kGr}) {
+    fm::EvalOptions eo;
+    eo.episodes = episodes;
+    eo.seed = 0;
+    eo.threads = 1;
+    eo.config = config;
+    const fm::EvalResult r = fm::evaluate(run_dir.string(), eo);
+    const std::string key = std::string("eval_") + sims::config_name(config);
+    const nlohmann::json& ev = record.at(key);
+    EXPECT_EQ(ev.at("steps").get<std::vector<int>>(), r.steps) << key;
+    EXPECT_EQ(ev.at("score").get<std::vector<double>>(), r.score) << key;
+    const std::vector<int> success(r.success.begin(), r.success.end());
+    EXPECT_EQ(ev.at("success").get<std::vector<int>>(), success) << key;
+  }
+}
+
+// Each test has its own folder in its process's own scratch folder (unique per run).
 class ReproduceSmoke : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            (std::string("symflow_reproduce_smoke_") +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    root_ = symflow::test::scratch_dir() /
+            ::testing::UnitTest::GetInstance()->current_test_info()->name();
     fs::remove_all(root_);
   }
   void TearDown() override {
@@ -76,9 +200,32 @@ TEST_F(ReproduceSmoke, Table1) {
   const exp::Budget b = exp::Budget::named("smoke");
   exp::run_table1(root() / "table1", b);
   expect_table(root() / "table1" / "table1", 4);
-  EXPECT_EQ(expect_metrics(root() / "table1"), 2u * 4u * b.seeds);
+  expect_table_numbers_in_unit_range(root() / "table1" / "table1");
+  const auto records = expect_metrics(root() / "table1", 2u * 4u * b.seeds, b.eval_episodes);
+  // The table shows the metrics' success rates (one seed: the rate itself, two decimals).
+  const auto table = nlohmann::json::parse(slurp((root() / "table1" / "table1.json").string()));
+  for (const auto& r : records) {
+    const std::string m = r.at("method").get<std::string>(), task = r.at("task").get<std::string>();
+    for (const auto& row : table)
+      if (row.at("method") == m)
+        for (const char* c : {"e", "g_r"}) {
+          char want[16];
+          std::snprintf(want, sizeof want, "%.2f", r.at(std::string("success_") + c).get<double>());
+          EXPECT_EQ(row.at(task + " " + c).get<std::string>(), want) << task << " " << m;
+        }
+  }
+  // The recorded evaluations are the real ones: re-evaluating a run folder (the cheapest one)
+  // in e and in g_r gives exactly the records. (At this budget the e and g_r results are often
+  // equal, all failures at the step limit, so the records' `config` names are what tell them
+  // apart.)
+  for (const auto& r : records)
+    if (r.at("method") == "baseline" && r.at("task") == "cabinet_open" && r.at("seed") == 0)
+      expect_reevaluation_matches(
+          root() / "table1" / "runs" / "cabinet_open-default-e-3" / "baseline" / "seed0", r,
+          b.eval_episodes);
   // The demonstrations are a valid data set from e only.
-  fm::DemoDataset d = fm::load_dataset((root() / "table1" / "data" / "box_lift-default-e-3.h5").string());
+  fm::DemoDataset d =
+      fm::load_dataset((root() / "table1" / "data" / "box_lift-default-e-3.h5").string());
   EXPECT_EQ(d.episodes.size(), 3u);
   for (const auto& ep : d.episodes) EXPECT_EQ(ep.config, sims::Config::kE);
   // Policy renders in e and g_r.
@@ -94,17 +241,29 @@ TEST_F(ReproduceSmoke, Table1) {
 TEST_F(ReproduceSmoke, OtherExperiments) {
   exp::Budget b = exp::Budget::named("smoke");
   b.render_episodes = 0;
+  const size_t per_data = b.methods.size() * size_t(b.seeds), counts = b.demo_counts.size();
   exp::run_can_in_bowl(root() / "can", b);
   expect_table(root() / "can" / "can_in_bowl", 1);
+  expect_table_numbers_in_unit_range(root() / "can" / "can_in_bowl");
+  expect_metrics(root() / "can", per_data, b.eval_episodes);
   exp::run_spatial(root() / "spatial", b);
-  expect_table(root() / "spatial" / "spatial_reach", 2);
-  expect_table(root() / "spatial" / "spatial_cabinet_open", 2);
+  for (const char* t : {"spatial_reach", "spatial_cabinet_open"}) {
+    expect_table(root() / "spatial" / t, 2);
+    expect_table_numbers_in_unit_range(root() / "spatial" / t);
+  }
+  expect_metrics(root() / "spatial", 2 * 2 * per_data, b.eval_episodes);  // 2 tasks x 2 variants
   exp::run_pusht(root() / "pusht", b);
-  expect_table(root() / "pusht" / "pusht_sample_efficiency", 1);
-  expect_table(root() / "pusht" / "pusht_zero_shot", 1);
+  for (const char* t : {"pusht_sample_efficiency", "pusht_zero_shot"}) {
+    expect_table(root() / "pusht" / t, 1);
+    expect_table_numbers_in_unit_range(root() / "pusht" / t);
+  }
+  expect_metrics(root() / "pusht", (counts + 1) * per_data, b.eval_episodes);
   exp::run_sample_efficiency(root() / "eff", b);
-  for (const char* t : {"reach", "box_lift", "cabinet_open", "can_in_bowl"})
+  for (const char* t : {"reach", "box_lift", "cabinet_open", "can_in_bowl"}) {
     expect_table(root() / "eff" / (std::string("sample_efficiency_") + t), 1);
+    expect_table_numbers_in_unit_range(root() / "eff" / (std::string("sample_efficiency_") + t));
+  }
+  expect_metrics(root() / "eff", 4 * counts * per_data, b.eval_episodes);
 }
 
 }  // namespace
