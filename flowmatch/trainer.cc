@@ -284,7 +284,12 @@ void Trainer::load(const std::string& run_dir) {
   const std::string cfg_path = (fs::path(run_dir) / "config.json").string();
   std::ifstream f(cfg_path);
   if (!f) throw std::runtime_error(cfg_path + ": cannot open");
-  nlohmann::json saved = nlohmann::json::parse(f);
+  nlohmann::json saved;
+  try {
+    saved = nlohmann::json::parse(f);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(cfg_path + ": " + e.what());
+  }
   nlohmann::json now = model_->to_json();
   for (auto it = now.begin(); it != now.end(); ++it) {
     if (!saved.contains(it.key()) || saved[it.key()] != it.value()) {
@@ -303,7 +308,14 @@ void Trainer::load(const std::string& run_dir) {
   const std::string ckpt = (fs::path(run_dir) / "checkpoint.safetensors").string();
   nn::Metadata meta = nn::load_checkpoint<float>(ckpt, params_, opt_.get(), ema_.get());
   eq::check_basis_fingerprints(*model_->field, meta, ckpt);
-  step_ = std::stoll(meta.at("step"));
+  // The step the checkpoint was written at: a non-negative integer, not past the configured end.
+  const auto it = meta.find("step");
+  const std::string step = it == meta.end() ? "" : it->second;
+  if (step.empty() || step.find_first_not_of("0123456789") != std::string::npos ||
+      step.size() > 18 || std::stoll(step) > cfg_.steps)
+    throw std::runtime_error(ckpt + ": metadata 'step' is '" + step + "', expected a step in [0, " +
+                             std::to_string(cfg_.steps) + "]");
+  step_ = std::stoll(step);
 }
 
 std::shared_ptr<PolicyModel> Trainer::ema_model() const {

@@ -271,6 +271,13 @@ TEST(CliErrors, Train) {
     spit(d / "config.json", j.dump(2));
   });
   expect_refused(toy_train_args(wrong_type), {"config.json", "train.width"});
+  // Resuming a run whose config.json is cut in half: refused naming the file.
+  const std::string truncated = broken_run("truncated_config", [](const fs::path& d) {
+    const std::string s = slurp(d / "config.json");
+    spit(d / "config.json", s.substr(0, s.size() / 2));
+  });
+  expect_refused(toy_train_args(truncated),
+                 {(fs::path(truncated) / "config.json").string(), "parse"});
   // Resuming from a checkpoint with a bad header names the checkpoint file.
   const std::string bad_ckpt = broken_run(
       "bad_ckpt", [](const fs::path& d) { spit(d / "checkpoint.safetensors", kBadSafetensors); });
