@@ -1,39 +1,12 @@
-# flowmatch: datasets, collection, normalisation, windows (need only HDF5 and sims/), and the
-# policy learning core (velocity fields, the four methods, trainer, samplers), which needs the
-# autodiff, nn and equivariance libraries and is added once they exist.
-set(_fm_sources dataset.cc collect.cc normalizer.cc windows.cc toy_env.cc)
-set(_fm_public nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
-if(EXISTS ${PROJECT_SOURCE_DIR}/sims/CMakeLists.txt)
-  list(APPEND _fm_public sims)
-endif()
-set(SYMFLOW_FM_HAVE_LEARNING OFF)
-if(TARGET autodiff AND TARGET nn AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/trainer.cc)
-  set(SYMFLOW_FM_HAVE_LEARNING ON)
-  list(APPEND _fm_sources velocity.cc sampler.cc trainer.cc policy.cc evaluate.cc
-       config.cc)
-  list(APPEND _fm_public nn autodiff)
-  if(EXISTS ${PROJECT_SOURCE_DIR}/nn/transformer.h)
-    list(APPEND _fm_sources velocity_transformer.cc)
-  endif()
-  if(TARGET equivariance)
-    list(APPEND _fm_public equivariance)
-    if(EXISTS ${PROJECT_SOURCE_DIR}/equivariance/layers.h)
-      list(APPEND _fm_sources velocity_equivariant.cc)
-      set(SYMFLOW_FM_HAVE_EMLP ON)
-    endif()
-  endif()
-endif()
-set(SYMFLOW_FM_HAVE_LEARNING ${SYMFLOW_FM_HAVE_LEARNING} PARENT_SCOPE)
-symflow_library(flowmatch SOURCES ${_fm_sources} PUBLIC ${_fm_public})
-target_link_libraries(flowmatch PUBLIC symflow_dep::hdf5)
-if(SYMFLOW_FM_HAVE_LEARNING)
-  target_compile_definitions(flowmatch PUBLIC SYMFLOW_FM_HAVE_LEARNING=1)
-  if(SYMFLOW_FM_HAVE_EMLP)
-    target_compile_definitions(flowmatch PUBLIC SYMFLOW_FM_HAVE_EMLP=1)
-  endif()
-endif()
+# flowmatch: datasets, collection, normalisation, windows, the velocity fields (MLP, transformer,
+# and the equivariant EMLP / ETransformer), the four methods, samplers, the trainer, the policy
+# and evaluation.
+symflow_library(flowmatch
+  SOURCES dataset.cc collect.cc normalizer.cc windows.cc toy_env.cc velocity.cc
+          velocity_transformer.cc velocity_equivariant.cc sampler.cc trainer.cc policy.cc
+          evaluate.cc config.cc
+  PUBLIC nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX sims nn autodiff equivariance
+         symflow_dep::hdf5)
 # The example experiment of docs/example_experiment.md (built with the project, not run by tests).
-if(SYMFLOW_FM_HAVE_LEARNING)
-  add_executable(fm_example_toy_mirror examples/toy_mirror_transfer.cc)
-  target_link_libraries(fm_example_toy_mirror PRIVATE flowmatch)
-endif()
+add_executable(fm_example_toy_mirror examples/toy_mirror_transfer.cc)
+target_link_libraries(fm_example_toy_mirror PRIVATE flowmatch)

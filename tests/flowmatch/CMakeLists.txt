@@ -1,4 +1,4 @@
-# Tests of flowmatch/: data, normalisation and windows always; learning once it is built.
+# Tests of flowmatch/.
 # THREADS: the tests that collect, train or evaluate with 2 threads (label `threads`, run under
 # ThreadSanitizer by .ci/run).
 symflow_test(flowmatch_data_test SOURCES data_test.cc LIBS flowmatch TIMEOUT 120
@@ -6,17 +6,11 @@ symflow_test(flowmatch_data_test SOURCES data_test.cc LIBS flowmatch TIMEOUT 120
 symflow_test(flowmatch_dataset_hostile_test SOURCES dataset_hostile_test.cc LIBS flowmatch
              TIMEOUT 60)
 symflow_test(flowmatch_config_json_test SOURCES config_json_test.cc LIBS flowmatch TIMEOUT 60)
-if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/learning_test.cc)
-  symflow_test(flowmatch_learning_test SOURCES learning_test.cc LIBS flowmatch TIMEOUT 300
-               THREADS "Trainer.ResumedRunEqualsUninterruptedRun:Policy.RecedingHorizon*")
-endif()
-if(SYMFLOW_FM_HAVE_LEARNING)
-  symflow_test(flowmatch_output_test SOURCES output_test.cc LIBS flowmatch TIMEOUT 120)
-  symflow_test(flowmatch_fingerprint_test SOURCES fingerprint_test.cc LIBS flowmatch TIMEOUT 120)
-  symflow_test(flowmatch_inputs_test SOURCES inputs_test.cc LIBS flowmatch TIMEOUT 60)
-  symflow_test(flowmatch_eval_threads_test SOURCES eval_threads_test.cc LIBS flowmatch
-               TIMEOUT 300 LABELS threads)
-endif()
-if(SYMFLOW_FM_HAVE_LEARNING AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/transformer_test.cc)
-  symflow_test(flowmatch_transformer_test SOURCES transformer_test.cc LIBS flowmatch TIMEOUT 120)
-endif()
+symflow_test(flowmatch_learning_test SOURCES learning_test.cc LIBS flowmatch TIMEOUT 300
+             THREADS "Trainer.ResumedRunEqualsUninterruptedRun:Policy.RecedingHorizon*")
+symflow_test(flowmatch_output_test SOURCES output_test.cc LIBS flowmatch TIMEOUT 120)
+symflow_test(flowmatch_fingerprint_test SOURCES fingerprint_test.cc LIBS flowmatch TIMEOUT 120)
+symflow_test(flowmatch_inputs_test SOURCES inputs_test.cc LIBS flowmatch TIMEOUT 60)
+symflow_test(flowmatch_eval_threads_test SOURCES eval_threads_test.cc LIBS flowmatch
+             TIMEOUT 300 LABELS threads)
+symflow_test(flowmatch_transformer_test SOURCES transformer_test.cc LIBS flowmatch TIMEOUT 120)
