@@ -2,9 +2,9 @@
 # Installs symflow's build and run-time dependencies from Debian 12 packages.
 # Idempotent: packages already present are skipped; nothing is downloaded from elsewhere.
 #   scripts/install_deps.sh               what building and testing symflow needs
-#   scripts/install_deps.sh --sanitizers  also Clang, LLVM's OpenMP runtime (with Archer) and the
-#                                         sanitizer runtimes, for the sanitizer builds of .ci/run
-#                                         (docs/testing.md)
+#   scripts/install_deps.sh --sanitizers  also Clang, LLVM's OpenMP runtime (with Archer), the
+#                                         sanitizer runtimes and libFuzzer, for the sanitizer and
+#                                         fuzz phases of .ci/run (docs/testing.md)
 set -euo pipefail
 PKGS=(
   build-essential cmake pkg-config git
@@ -17,7 +17,8 @@ PKGS=(
   gnuplot-nox
 )
 if [ "${1:-}" = "--sanitizers" ]; then
-  PKGS+=(clang-14 libclang-rt-14-dev libomp-14-dev llvm-14)
+  # clang (the unversioned name) and libfuzzer-14-dev: fuzz/run_short.sh, CI's fuzz phase.
+  PKGS+=(clang clang-14 libclang-rt-14-dev libomp-14-dev llvm-14 libfuzzer-14-dev)
 elif [ -n "${1:-}" ]; then
   echo "usage: $0 [--sanitizers]" >&2
   exit 2
