@@ -6,6 +6,7 @@ option(SYMFLOW_NATIVE "Compile with -march=native (turn off for portable binarie
 option(SYMFLOW_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SYMFLOW_BUILD_BENCH "Build the benchmarks under bench/" ON)
 option(SYMFLOW_BUILD_SIMS "Build the simulated tasks (needs MuJoCo and Box2D)" ON)
+option(SYMFLOW_BUILD_FUZZ "Build the libFuzzer targets under fuzz/ (clang; instruments everything)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -46,6 +47,10 @@ if(SYMFLOW_SANITIZE)
   endif()
 endif()
 
+if(SYMFLOW_BUILD_FUZZ)
+  include(fuzz/instrument.cmake)  # ASan + UBSan + coverage on every target (docs/fuzzing.md)
+endif()
+
 include(GNUInstallDirs)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 
@@ -76,6 +81,9 @@ if(SYMFLOW_BUILD_TESTS)
   if(_threads_tests)
     add_dependencies(threads_tests ${_threads_tests})
   endif()
+endif()
+if(SYMFLOW_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 if(SYMFLOW_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)

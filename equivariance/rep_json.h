@@ -33,7 +33,7 @@ struct CommutantSpec {
 
 // Largest generator accepted from JSON: permutations of this many points, matrices of this size.
 constexpr int kMaxJsonPermutationSize = 1 << 16;
-constexpr int kMaxJsonMatrixSize = 256;
+constexpr int kMaxJsonMatrixSize = 64;
 
 // Parses the contents of a specification file; `source` (the file name) starts every error
 // message. Groups close within `max_order` elements (the --max-order of the command), and the
