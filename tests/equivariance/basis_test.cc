@@ -16,6 +16,7 @@
 #include "nn/checkpoint.h"
 #include "nn/layers.h"
 #include "nn/safetensors.h"
+#include "tests/support/scratch.h"
 
 namespace symflow::eq {
 namespace {
@@ -129,11 +130,11 @@ TEST(CanonicalBasis, EndomorphismBasesAreOrthonormalAndStartWithTheIdentity) {
 
 // ---- checkpoints ----------------------------------------------------------------------------
 
+// A checkpoint name in this process's own scratch folder (unique per run), not yet existing.
 std::string scratch(const std::string& name) {
-  const auto p = std::filesystem::temp_directory_path() /
-                 ("symflow_basis_" + std::to_string(::getpid()) + "_" + name + ".safetensors");
+  const std::string p = symflow::test::scratch_path(name + ".safetensors");
   std::filesystem::remove(p);
-  return p.string();
+  return p;
 }
 
 std::string error_of(const std::function<void()>& f) {

@@ -16,17 +16,18 @@
 #include "flowmatch/toy_env.h"
 #include "flowmatch/trainer.h"
 #include "nn/safetensors.h"
+#include "tests/support/scratch.h"
 
 namespace symflow {
 namespace {
 
 namespace fs = std::filesystem;
 
+// A run folder in this process's own scratch folder (unique per run), not yet existing.
 std::string run_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() /
-                     ("symflow_fingerprint_" + std::to_string(::getpid()) + "_" + name);
+  const std::string p = test::scratch_path(name);
   fs::remove_all(p);
-  return p.string();
+  return p;
 }
 
 std::string error_of(const std::function<void()>& f) {
