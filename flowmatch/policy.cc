@@ -1,6 +1,7 @@
 // PolicyModel (de)serialisation and the run-time Policy.
 #include "flowmatch/policy.h"
 
+#include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -18,10 +19,31 @@ nlohmann::json perm_json(const eq::SignedPerm& p) {
   return {{"perm", p.perm}, {"sign", sign}};
 }
 
+// A list of JSON integers, each checked before it is converted: get<std::vector<int>>() of
+// 1.8e20 is a float-to-int conversion with undefined behaviour, and int8_t(257) a valid sign 1.
+std::vector<int> int_list(const nlohmann::json& j, const std::string& what) {
+  if (!j.is_array()) throw std::invalid_argument(what + ": expected a list of integers");
+  std::vector<int> v;
+  for (size_t i = 0; i < j.size(); ++i) {
+    const nlohmann::json& x = j[i];
+    const bool fits = x.is_number_unsigned() ? x.get<uint64_t>() <= uint64_t(INT32_MAX)
+                      : x.is_number_integer()
+                          ? x.get<int64_t>() >= INT32_MIN && x.get<int64_t>() <= INT32_MAX
+                          : false;
+    if (!fits)
+      throw std::invalid_argument(what + "[" + std::to_string(i) + "]: " +
+                                  x.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
+                                  " is not an integer of int range");
+    v.push_back(x.is_number_unsigned() ? int(x.get<uint64_t>()) : int(x.get<int64_t>()));
+  }
+  return v;
+}
+
 eq::SignedPerm perm_from_json(const nlohmann::json& j, const std::string& what) {
   eq::SignedPerm p;
-  p.perm = j.at("perm").get<std::vector<int>>();
-  for (int s : j.at("sign").get<std::vector<int>>()) p.sign.push_back(int8_t(s));
+  p.perm = int_list(j.at("perm"), what + ".perm");
+  for (int s : int_list(j.at("sign"), what + ".sign"))
+    p.sign.push_back(int8_t(s == 1 || s == -1 ? s : 0));  // validate() names a sign of 0
   p.validate(what);
   return p;
 }
@@ -63,6 +85,12 @@ std::shared_ptr<PolicyModel> PolicyModel::from_json(const nlohmann::json& j,
     m->act_names = j.at("act_names").get<std::vector<std::string>>();
     m->obs_reflection = perm_from_json(j.at("obs_reflection"), what + ": obs_reflection");
     m->act_reflection = perm_from_json(j.at("act_reflection"), what + ": act_reflection");
+    // g_r is a reflection: a permutation that is not an involution is no C2 representation.
+    for (const eq::SignedPerm* r : {&m->obs_reflection, &m->act_reflection})
+      if (!(r->compose(*r) == eq::SignedPerm::identity(r->size())))
+        throw std::invalid_argument(std::string(r == &m->obs_reflection ? "obs" : "act") +
+                                    "_reflection is not an involution (g_r applied twice is not "
+                                    "the identity)");
     m->obs_norm = Normalizer::from_stats(j.at("obs_norm").at("offset").get<std::vector<float>>(),
                                          j.at("obs_norm").at("scale").get<std::vector<float>>());
     m->act_norm = Normalizer::from_stats(j.at("act_norm").at("offset").get<std::vector<float>>(),

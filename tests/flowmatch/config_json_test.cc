@@ -10,6 +10,7 @@
 #include <string>
 
 #include "flowmatch/config.h"
+#include "flowmatch/policy.h"
 
 namespace fm = symflow::fm;
 using nlohmann::json;
@@ -70,6 +71,53 @@ TEST(ConfigJson, EveryPresetReadsBackUnchanged) {
     const json j = fm::to_json(c);
     EXPECT_EQ(fm::to_json(fm::train_config_from_json(j)), j) << budget;
   }
+}
+
+// A run folder's config.json for a small MLP policy (3 observations, 2 actions).
+json run_config() {
+  fm::TrainConfig c = fm::TrainConfig::preset("smoke");
+  c.width = 16;
+  c.pred_horizon = 4;
+  c.action_horizon = 2;
+  return {{"format", "symflow-run"},
+          {"train", fm::to_json(c)},
+          {"task", "unit"},
+          {"variant", "default"},
+          {"obs_names", {"x", "y", "z"}},
+          {"act_names", {"l", "r"}},
+          {"obs_reflection", {{"perm", {1, 0, 2}}, {"sign", {1, 1, -1}}}},
+          {"act_reflection", {{"perm", {1, 0}}, {"sign", {1, 1}}}},
+          {"obs_norm", {{"offset", {0.0, 0.0, 0.0}}, {"scale", {1.0, 1.0, 1.0}}}},
+          {"act_norm", {{"offset", {0.5, 0.5}}, {"scale", {2.0, 2.0}}}}};
+}
+
+std::string from_json_error(const json& j) {
+  try {
+    fm::PolicyModel::from_json(j, "run/config.json");
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(RunConfigJson, ReflectionsAreCheckedIntegersAndInvolutions) {
+  EXPECT_EQ(from_json_error(run_config()), "");
+  // 1.8e20 (a float in JSON) was converted to int with undefined behaviour (found by
+  // fuzz/config_fuzz.cc), a sign of 257 became +1, a 3-cycle was accepted as a reflection.
+  json j = run_config();
+  j["act_reflection"]["perm"][1] = 1.8446744073709552e20;
+  std::string e = from_json_error(j);
+  EXPECT_NE(e.find("run/config.json: act_reflection.perm[1]"), std::string::npos) << e;
+  j = run_config();
+  j["obs_reflection"]["sign"][0] = 257;
+  e = from_json_error(j);
+  EXPECT_NE(e.find("obs_reflection"), std::string::npos) << e;
+  EXPECT_NE(e.find("sign 0"), std::string::npos) << e;
+  j = run_config();
+  j["obs_reflection"]["perm"] = {1, 2, 0};
+  j["obs_reflection"]["sign"] = {1, 1, 1};
+  e = from_json_error(j);
+  EXPECT_NE(e.find("obs_reflection is not an involution"), std::string::npos) << e;
 }
 
 }  // namespace
