@@ -174,17 +174,19 @@ void TrainConfig::validate() const {
   if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
 }
 
-// One list of fields drives both directions of the JSON conversion.
-#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                          \
-  X(symaug_mode)                                                                             \
-  X(equivreg_lambda)                                                                         \
-  X(equivnet_arch)                                                                           \
-  X(obs_horizon) X(pred_horizon) X(action_horizon) X(arch) X(width) X(depth) X(time_dim)     \
-      X(time_scale) X(film) X(output) X(act) X(time_sampling) X(integration_steps)           \
-          X(norm_symmetric) X(val_fraction) X(only_successful) X(steps) X(batch_size) X(lr)  \
-              X(weight_decay) X(beta1) X(beta2) X(warmup_steps) X(min_lr) X(grad_clip)       \
-                  X(ema_power) X(ema_max_decay) X(seed) X(threads) X(log_every) X(val_every) \
-                      X(checkpoint_every) X(budget)
+// One list of fields drives both directions of the JSON conversion. (Not clang-formatted: it
+// reflowed the list differently on every run.)
+// clang-format off
+#define SYMFLOW_FM_CONFIG_FIELDS(X)                                                    \
+  X(symaug_mode) X(equivreg_lambda) X(equivnet_arch)                                   \
+  X(obs_horizon) X(pred_horizon) X(action_horizon)                                     \
+  X(arch) X(width) X(depth) X(time_dim) X(time_scale) X(film) X(output) X(act)         \
+  X(time_sampling) X(integration_steps)                                                \
+  X(norm_symmetric) X(val_fraction) X(only_successful)                                 \
+  X(steps) X(batch_size) X(lr) X(weight_decay) X(beta1) X(beta2) X(warmup_steps)       \
+  X(min_lr) X(grad_clip) X(ema_power) X(ema_max_decay)                                 \
+  X(seed) X(threads) X(log_every) X(val_every) X(checkpoint_every) X(budget)
+// clang-format on
 
 // The transformer's sizes are written only for arch "transformer", so the config.json of an MLP
 // run stays what it was before they existed (resuming such a run compares every saved field).
