@@ -428,6 +428,9 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   // list limits the block goes back to the system on close and every execution page-faults it
   // in again (under ASan, a fresh mapping each time): unlimited lists make it ~10x faster.
   H5set_free_list_limits(-1, -1, -1, -1, -1, -1);
+  // The path first: statics are destroyed in reverse order of construction and registration,
+  // so it must exist before the handler that uses it at exit is registered.
+  scratch_file();
   std::atexit([] { std::remove(scratch_file().c_str()); });
   return 0;
 }

@@ -121,6 +121,9 @@ cfg("width_float.json", run_config(dict(TRAIN, width=1e30)))
 put("config", "lr_huge.json", json.dumps(run_config(TRAIN)).replace('"lr": 0.001', '"lr": 1e400'))
 cfg("not_involution.json", run_config(dict(TRAIN, method="equivnet"), obs_perm=[1, 2, 0],
                                       obs_sign=[1, 1, 1]))
+# Found by the fuzzer (a float beyond int as a point index: undefined behaviour in get<int>).
+put("config", "perm_float.json", json.dumps(run_config(TRAIN)).replace(
+    '"act_reflection": {"perm": [1, 0]', '"act_reflection": {"perm": [1, 1.8446744073709552e20]'))
 cfg("names_mismatch.json", dict(run_config(TRAIN), obs_names=["x", "y"]))
 cfg("unknown_field.json", run_config(dict(TRAIN, widht=16)))
 put("config", "truncated.json", json.dumps(run_config(TRAIN))[:200])
