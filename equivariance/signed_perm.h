@@ -48,6 +48,18 @@ struct SignedPerm {
 
   bool operator==(const SignedPerm& o) const { return perm == o.perm && sign == o.sign; }
 
+  // Empty when this applied twice is the identity (an involution, as a reflection g_r must be);
+  // otherwise what it does instead, e.g. "applied twice sends entry 0 to -entry 2".
+  std::string involution_defect() const {
+    const SignedPerm twice = compose(*this);
+    for (int i = 0; i < size(); ++i)
+      if (twice.perm[i] != i || twice.sign[i] != 1)
+        return "applied twice sends entry " + std::to_string(i) + " to " +
+               (twice.sign[i] < 0 ? "-" : "") + "entry " + std::to_string(twice.perm[i]);
+    return "";
+  }
+  bool is_involution() const { return involution_defect().empty(); }
+
   // Throws std::invalid_argument naming `what` unless perm is a permutation of 0..n-1 and
   // every sign is +-1.
   void validate(const std::string& what) const {

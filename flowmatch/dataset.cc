@@ -254,12 +254,8 @@ struct Reader {
       throw std::runtime_error(file + ": " + e.what());
     }
     // g_r is a reflection: applied twice it is the identity (every method relies on it).
-    const eq::SignedPerm twice = p.compose(p);
-    for (int i = 0; i < n; ++i)
-      if (twice.perm[i] != i || twice.sign[i] != 1)
-        fail(file, field,
-             "is not an involution (g_r applied twice sends entry " + std::to_string(i) + " to " +
-                 (twice.sign[i] < 0 ? "-" : "") + "entry " + std::to_string(twice.perm[i]) + ")");
+    if (const std::string defect = p.involution_defect(); !defect.empty())
+      fail(file, field, "is not an involution (g_r " + defect + ")");
     return p;
   }
   // A (T x cols) float dataset; `names` name the columns in error messages.

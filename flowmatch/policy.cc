@@ -87,10 +87,9 @@ std::shared_ptr<PolicyModel> PolicyModel::from_json(const nlohmann::json& j,
     m->act_reflection = perm_from_json(j.at("act_reflection"), what + ": act_reflection");
     // g_r is a reflection: a permutation that is not an involution is no C2 representation.
     for (const eq::SignedPerm* r : {&m->obs_reflection, &m->act_reflection})
-      if (!(r->compose(*r) == eq::SignedPerm::identity(r->size())))
+      if (const std::string defect = r->involution_defect(); !defect.empty())
         throw std::invalid_argument(std::string(r == &m->obs_reflection ? "obs" : "act") +
-                                    "_reflection is not an involution (g_r applied twice is not "
-                                    "the identity)");
+                                    "_reflection is not an involution (g_r " + defect + ")");
     m->obs_norm = Normalizer::from_stats(j.at("obs_norm").at("offset").get<std::vector<float>>(),
                                          j.at("obs_norm").at("scale").get<std::vector<float>>());
     m->act_norm = Normalizer::from_stats(j.at("act_norm").at("offset").get<std::vector<float>>(),

@@ -97,8 +97,7 @@ SymmetrizedVelocity::SymmetrizedVelocity(std::unique_ptr<VelocityField> inner,
   obs_rep.validate("SymmetrizedVelocity obs representation");
   chunk_rep.validate("SymmetrizedVelocity chunk representation");
   // The average formula assumes g is an involution (C2).
-  if (!(obs_rep.compose(obs_rep) == eq::SignedPerm::identity(obs_rep.size())) ||
-      !(chunk_rep.compose(chunk_rep) == eq::SignedPerm::identity(chunk_rep.size())))
+  if (!obs_rep.is_involution() || !chunk_rep.is_involution())
     throw std::invalid_argument("SymmetrizedVelocity: the reflection must square to the identity");
   add_module("inner", inner_.get());
 }

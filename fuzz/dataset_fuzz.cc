@@ -404,10 +404,6 @@ class Generator {
   int d_obs_ = 1, d_act_ = 1;
 };
 
-bool is_involution(const eq::SignedPerm& p) {
-  return p.compose(p) == eq::SignedPerm::identity(p.size());
-}
-
 // The one file every execution writes and loads: in memory (/dev/shm) when there is one,
 // unique to the process, removed at exit.
 const std::string& scratch_file() {
@@ -455,7 +451,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } catch (const std::invalid_argument& e) {
     fuzz::finding(std::string("load_dataset accepted a file that validate() rejects: ") + e.what());
   }
-  if (!is_involution(ds.obs_reflection) || !is_involution(ds.act_reflection))
+  if (!ds.obs_reflection.is_involution() || !ds.act_reflection.is_involution())
     fuzz::finding("load_dataset accepted a reflection that is not an involution");
   return 0;
 }
