@@ -74,20 +74,15 @@ ad::Var<T> ELinear<T>::forward(ad::Var<T> x) const {
   ad::Var<T> rows = rows_of(x, in_->dim(), who_);
   ad::Tape<T>& tape = *x.tape;
   const int64_t R = rows.shape()[0];
-  // Per-irrep outputs (one per irrep of the output): a fixed-size local array for the groups of
-  // at most kInline irreps (C2 has 2), a heap vector beyond. Nothing per call lives in the module.
+  // Per-irrep outputs, at most one per irrep of the output: on the stack for groups of up to
+  // kInline irreps (C2 has 2; no allocation per call), on the heap beyond. Nothing per call lives
+  // in the module.
   constexpr int kInline = 16;
   std::array<ad::Var<T>, kInline> inline_outs;
   std::vector<ad::Var<T>> heap_outs;
-  if (out_->num_irreps() > kInline) heap_outs.reserve(size_t(out_->num_irreps()));
+  if (out_->num_irreps() > kInline) heap_outs.resize(size_t(out_->num_irreps()));
+  ad::Var<T>* outs = heap_outs.empty() ? inline_outs.data() : heap_outs.data();
   int n_outs = 0;
-  auto push_out = [&](ad::Var<T> v) {
-    if (out_->num_irreps() > kInline)
-      heap_outs.push_back(v);
-    else
-      inline_outs[size_t(n_outs)] = v;
-    ++n_outs;
-  };
   size_t bi = 0;
   for (int i = 0; i < out_->num_irreps(); ++i) {
     const int64_t width = int64_t(out_->irrep_dim(i)) * out_->multiplicity(i);
@@ -115,12 +110,9 @@ ad::Var<T> ELinear<T>::forward(ad::Var<T> x) const {
       y = tape.full(ad::Shape{R, width}, T(0));
       if (i == 0 && bias_) y = ad::add_row(y, tape.param(*bias_));
     }
-    push_out(y);
+    outs[n_outs++] = y;
   }
-  std::span<const ad::Var<T>> outs = out_->num_irreps() > kInline
-                                         ? std::span<const ad::Var<T>>(heap_outs)
-                                         : std::span<const ad::Var<T>>(inline_outs.data(), n_outs);
-  ad::Var<T> y = outs.size() == 1 ? outs[0] : ad::concat(outs, 1);
+  ad::Var<T> y = n_outs == 1 ? outs[0] : ad::concat(std::span<const ad::Var<T>>(outs, n_outs), 1);
   return unrows(y, shape);
 }
 
