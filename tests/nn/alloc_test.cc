@@ -1,6 +1,6 @@
 // A training step (batch prep, forward, loss, backward, clipping, AdamW, EMA) allocates nothing
 // after the first steps. This binary replaces the C allocation functions (glibc's malloc family,
-// which operator new, std::aligned_alloc and the GEMM library all end in) with counting wrappers
+// which std::aligned_alloc and the GEMM library end in) and operator new with counting wrappers
 // around glibc's __libc_* entry points, so every heap allocation in the step is seen, and each is
 // attributed to the shared object that called the allocator: the OpenMP runtime (libgomp) and the
 // GEMM library (oneDNN) are counted apart from everything else.
@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <new>
 
 #include "nn/init.h"
 #include "nn/layers.h"
@@ -91,6 +92,49 @@ int posix_memalign(void** out, size_t a, size_t n) {
 }
 void free(void* p) { __libc_free(p); }
 }
+
+// operator new is replaced too, so that an allocation made with `new` is attributed to the code
+// that called `new` and not to libstdc++ (whose operator new calls malloc): oneDNN's sgemm
+// allocates a 192-byte object with `new` on some CPUs' code paths (seen on an AMD EPYC), which
+// the malloc wrapper alone counted as symflow's own.
+namespace {
+void* counted_new(std::size_t n, void* caller) {
+  count(caller);
+  if (void* p = __libc_malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* counted_new_aligned(std::size_t n, std::align_val_t a, void* caller) {
+  count(caller);
+  if (void* p = __libc_memalign(static_cast<std::size_t>(a), n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+}  // namespace
+void* operator new(std::size_t n) { return counted_new(n, __builtin_return_address(0)); }
+void* operator new[](std::size_t n) { return counted_new(n, __builtin_return_address(0)); }
+void* operator new(std::size_t n, std::align_val_t a) {
+  return counted_new_aligned(n, a, __builtin_return_address(0));
+}
+void* operator new[](std::size_t n, std::align_val_t a) {
+  return counted_new_aligned(n, a, __builtin_return_address(0));
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  count(__builtin_return_address(0));
+  return __libc_malloc(n ? n : 1);
+}
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  count(__builtin_return_address(0));
+  return __libc_malloc(n ? n : 1);
+}
+void operator delete(void* p) noexcept { __libc_free(p); }
+void operator delete[](void* p) noexcept { __libc_free(p); }
+void operator delete(void* p, std::size_t) noexcept { __libc_free(p); }
+void operator delete[](void* p, std::size_t) noexcept { __libc_free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { __libc_free(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { __libc_free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { __libc_free(p); }
 
 namespace symflow::nn {
 namespace {
