@@ -5,7 +5,16 @@ symflow_test(nn_checkpoint_test SOURCES checkpoint_test.cc LIBS nn nlohmann_json
              TIMEOUT 60)
 symflow_test(nn_safetensors_hostile_test SOURCES safetensors_hostile_test.cc LIBS nn TIMEOUT 60)
 if(TARGET autodiff)
-  foreach(t module ceres alloc)
+  set(_nn_module_tests module ceres alloc)
+  if(SYMFLOW_SANITIZE)
+    # alloc_test replaces malloc and friends with counting wrappers around glibc's __libc_*
+    # functions: under a sanitizer those wrappers take the place of the sanitizer's own
+    # allocator, so ASan no longer sees the heap and LeakSanitizer reports the allocations it
+    # missed (20 bytes in 3 allocations before main). The test means nothing there; it runs in
+    # the normal build.
+    list(REMOVE_ITEM _nn_module_tests alloc)
+  endif()
+  foreach(t ${_nn_module_tests})
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
       symflow_test(nn_${t}_test SOURCES ${t}_test.cc LIBS nn Ceres::ceres TIMEOUT 120)
     endif()
