@@ -2,5 +2,5 @@
 symflow_library(autodiff
   SOURCES tape.cc gemm.cc ops_linear.cc ops_elementwise.cc ops_shape.cc ops_norm.cc
           ops_attention.cc gradcheck.cc
-  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
+  PUBLIC OpenMP::OpenMP_CXX
   PRIVATE symflow_dep::dnnl)

@@ -7,6 +7,6 @@ set(SYMFLOW_SIMS_DEFS "")
 include(${CMAKE_CURRENT_SOURCE_DIR}/pusht.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/mobile.cmake OPTIONAL)
 symflow_library(sims SOURCES ${SYMFLOW_SIMS_SOURCES}
-  PUBLIC Eigen3::Eigen symflow_dep::mujoco symflow_dep::box2d
-  PRIVATE symflow_dep::osmesa symflow_dep::cairo symflow_dep::gif Ceres::ceres OpenMP::OpenMP_CXX)
+  PUBLIC symflow_dep::mujoco symflow_dep::box2d
+  PRIVATE Eigen3::Eigen symflow_dep::osmesa symflow_dep::cairo symflow_dep::gif OpenMP::OpenMP_CXX)
 target_compile_definitions(sims PRIVATE ${SYMFLOW_SIMS_DEFS})
