@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "common/rng.h"
 #include "sims/env.h"
 
 class b2World;
@@ -163,7 +164,7 @@ class PushTExpert final : public Expert {
   double uniform();  // in [0, 1), from the expert's own seeded stream
 
   Options opt_;
-  uint64_t rng_ = 0;
+  Rng rng_;
   double lateral_sign_ = 1.0;  // -1 in g_r: the seeded noise is mirrored with the state
   std::vector<Waypoint> route_;
   size_t next_ = 0;

@@ -15,19 +15,6 @@ using namespace pusht;
 
 namespace {
 
-// SplitMix64: a tiny, fully specified generator, so reset draws are the same on every standard
-// library (std::uniform_real_distribution is implementation-defined).
-struct SplitMix {
-  uint64_t s;
-  uint64_t next() {
-    uint64_t z = (s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-  }
-  double uniform(double a, double b) { return a + (b - a) * ((next() >> 11) * 0x1.0p-53); }
-};
-
 float to_m(double px) { return static_cast<float>(px / kPxPerMetre); }
 double to_px(float m) { return static_cast<double>(m) * kPxPerMetre; }  // exact in double
 
@@ -146,16 +133,16 @@ void PushTEnv::build_world(const std::vector<double>& s) {
 }
 
 void PushTEnv::reset(uint64_t seed, Config config) {
-  SplitMix rng{seed * 0x2545F4914F6CDD1Dull + 0x632BE59BD9B4E019ull};
+  Rng rng(seed * 0x2545F4914F6CDD1Dull + 0x632BE59BD9B4E019ull);  // common/rng.h: portable draws
   double au = 0, av = 0;
   Pose block;
   bool ok = false;
   for (int attempt = 0; attempt < 10000 && !ok; ++attempt) {
-    au = rng.uniform(-kAgentReset, kAgentReset);
-    av = rng.uniform(-kAgentReset, kAgentReset);
-    block.u = rng.uniform(-kBlockReset, kBlockReset);
-    block.v = rng.uniform(-kBlockReset, kBlockReset);
-    block.theta = rng.uniform(-kPi, kPi);
+    au = uniform(rng, -kAgentReset, kAgentReset);
+    av = uniform(rng, -kAgentReset, kAgentReset);
+    block.u = uniform(rng, -kBlockReset, kBlockReset);
+    block.v = uniform(rng, -kBlockReset, kBlockReset);
+    block.theta = uniform(rng, -kPi, kPi);
     if (block.u + block.v == 0.0) continue;  // on the axis: neither side
     if (block.u + block.v > 0.0) {           // e lives in u + v < 0: mirror the whole draw
       block = mirror(block);

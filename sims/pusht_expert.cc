@@ -43,18 +43,12 @@ constexpr double kRateRot = 0.009;  // rad per px pushed at x = ±45 (0.597 * 45
 
 }  // namespace
 
-double PushTExpert::uniform() {
-  uint64_t z = (rng_ += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  z ^= z >> 31;
-  return (z >> 11) * 0x1.0p-53;
-}
+double PushTExpert::uniform() { return uniform01(rng_); }
 
 void PushTExpert::reset(const Env& env, uint64_t seed) {
   const auto* pt = dynamic_cast<const PushTEnv*>(&env);
   if (!pt) throw std::invalid_argument("PushTExpert::reset: the environment is not a PushTEnv");
-  rng_ = seed * 0xD1B54A32D192ED03ull + 0x8CB92BA72F3D8DD7ull;
+  rng_.seed(seed * 0xD1B54A32D192ED03ull + 0x8CB92BA72F3D8DD7ull);
   lateral_sign_ = pt->config() == Config::kGr ? -1.0 : 1.0;
   route_.clear();
   next_ = 0;

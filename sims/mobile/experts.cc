@@ -15,9 +15,9 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
-#include <random>
 #include <stdexcept>
 
+#include "common/rng.h"
 #include "sims/mobile/tasks.h"
 #include "sims/registry.h"
 
@@ -148,7 +148,7 @@ class ScriptedExpert : public Expert {
   // their base-frame pose changes when the base moves).
   virtual bool replan(int /*phase*/) const { return false; }
 
-  double U(double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng_); }
+  double U(double lo, double hi) { return symflow::uniform(rng_, lo, hi); }
   // Keep a hand where it is currently commanded.
   Pose hold(int h) const { return cmd_[h]; }
 
@@ -172,7 +172,7 @@ class ScriptedExpert : public Expert {
 
   bool mirror_ = false, started_ = false;
   eq::SignedPerm obs_refl_, act_refl_;
-  std::mt19937_64 rng_;
+  Rng rng_;
   std::vector<double> obs_, can_;
   Pose from_[2];
   double grip_from_[2] = {1, 1};

@@ -92,7 +92,7 @@ void MobileEnv::reset(uint64_t seed, Config config) {
     q[kFingerStart[h]] = q[kFingerStart[h] + 1] = kFingerMax;
   }
   std::fill(task_state_.begin(), task_state_.end(), 0.0);
-  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 0x5DEECE66Dull);
+  Rng rng(seed * 0x9E3779B97F4A7C15ull + 0x5DEECE66Dull);
   sample(rng);
   if (config == Config::kGr) {
     std::vector<double> tmp(m->nq);
@@ -103,6 +103,13 @@ void MobileEnv::reset(uint64_t seed, Config config) {
   }
   apply_task_state();
   mj_forward(m, data_);
+  // MuJoCo 2.2's mj_forward leaves the constraint solver's accelerations in qacc_warmstart, the
+  // first guess of the next step's solve. The solver stops at a tolerance, so for a box resting
+  // on the table (contacts within their margin) the e and g_r solves of mirror-image states ended
+  // at different accelerations (angular 348 vs 393 rad/s^2 on box_lift seed 22): the reset state
+  // was not the mirror image of e's, though its positions were. A reset is its positions; the
+  // first step starts its solve from zero, as after mj_resetData, in e and g_r alike.
+  mju_zero(data_->qacc_warmstart, m->nv);
   ctrl_->reset(data_->qpos);
   std::copy(data_->qpos, data_->qpos + kRobotJoints, data_->ctrl);
   refresh();

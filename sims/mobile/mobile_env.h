@@ -19,10 +19,10 @@
 
 #include <array>
 #include <memory>
-#include <random>
 #include <string>
 #include <vector>
 
+#include "common/rng.h"
 #include "sims/env.h"
 #include "sims/mobile/controller.h"
 #include "sims/mobile/robot.h"
@@ -101,7 +101,7 @@ class MobileEnv : public Env {
   virtual eq::SignedPerm task_state_reflection() const = 0;
   // Samples the `e` episode: fills task_state_ and the objects' qpos in data_ (robot already
   // at its home pose).
-  virtual void sample(std::mt19937_64& rng) = 0;
+  virtual void sample(Rng& rng) = 0;
   // Writes task_state_ into the model (static body poses, mirrored geometry).
   virtual void apply_task_state() = 0;
   virtual void extra_obs(double* out) const = 0;  // (extra_obs_names().size())

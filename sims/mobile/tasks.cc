@@ -17,9 +17,6 @@ std::string num(double v) {
   return buf;
 }
 std::string vec3(double x, double y, double z) { return num(x) + " " + num(y) + " " + num(z); }
-double uniform(std::mt19937_64& rng, double lo, double hi) {
-  return std::uniform_real_distribution<double>(lo, hi)(rng);
-}
 void yaw_quat(double yaw, double* q) {
   q[0] = std::cos(0.5 * yaw), q[1] = 0, q[2] = 0, q[3] = std::sin(0.5 * yaw);
 }
@@ -88,7 +85,7 @@ class BoxLiftEnv : public MobileEnv {
     p.sign[1] = -1;
     return p;
   }
-  void sample(std::mt19937_64& rng) override {
+  void sample(Rng& rng) override {
     task_state_[0] = 0.62, task_state_[1] = -0.15, task_state_[2] = 0;
     double* q = data_->qpos + box_q_;
     q[0] = 0.50 + uniform(rng, -0.04, 0.04);
@@ -186,7 +183,7 @@ class CabinetEnv : public MobileEnv {
     p.sign[1] = p.sign[2] = p.sign[3] = -1;
     return p;
   }
-  void sample(std::mt19937_64& rng) override {
+  void sample(Rng& rng) override {
     const double dp = wide_ ? 0.08 : 0.03, dyaw = wide_ ? 0.25 : 0.1;
     task_state_[0] = 0.98 + uniform(rng, -dp, dp);
     task_state_[1] = -0.25 + uniform(rng, -dp, dp);
@@ -249,7 +246,7 @@ class ReachEnv : public MobileEnv {
   eq::SignedPerm extra_obs_reflection() const override { return swap_reflection(); }
   // [left target xyz, right target xyz] (world)
   eq::SignedPerm task_state_reflection() const override { return swap_reflection(); }
-  void sample(std::mt19937_64& rng) override {
+  void sample(Rng& rng) override {
     // Both boxes lie right of the sagittal plane, so g_r's targets are out of e's distribution.
     const double d = wide_ ? 0.2 : 0.05;
     const double c[2][3] = {{0.50, 0.08, 0.95}, {0.55, -0.30, 0.82}};
@@ -352,7 +349,7 @@ class CanInBowlEnv : public MobileEnv {
     p.sign[1] = p.sign[3] = -1;
     return p;
   }
-  void sample(std::mt19937_64& rng) override {
+  void sample(Rng& rng) override {
     task_state_[0] = 0.78, task_state_[1] = 0.15;
     task_state_[2] = 0.58 + uniform(rng, -0.03, 0.03);
     task_state_[3] = 0.04 + uniform(rng, -0.02, 0.02);

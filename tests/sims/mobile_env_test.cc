@@ -48,16 +48,18 @@ TEST(MobileEnv, NamesAndReflectionsAreConsistent) {
 TEST(MobileEnv, MirroredResetIsTheMirrorImage) {
   for (const Case& c : kCases) {
     auto e = make_env(c.task, c.variant), g = make_env(c.task, c.variant);
-    for (uint64_t seed : {1u, 2u}) {
+    // 40 seeds: resets are cheap, and seed 22 of box_lift was the one whose state (the solver's
+    // warm start left by mj_forward) was not mirrored until reset cleared it.
+    for (uint64_t seed = 1; seed <= 40; ++seed) {
       e->reset(seed, Config::kE);
       g->reset(seed, Config::kGr);
-      EXPECT_LT(mirror_deviation(*e, *g), 1e-12) << c.task;
+      EXPECT_LT(mirror_deviation(*e, *g), 1e-12) << c.task << " seed " << seed;
       // mirror_state of e's state is g's state.
       const std::vector<double> ms = e->mirror_state(e->snapshot()), gs = g->snapshot();
       ASSERT_EQ(ms.size(), gs.size());
       double d = 0;
       for (size_t i = 0; i < ms.size(); ++i) d = std::max(d, std::abs(ms[i] - gs[i]));
-      EXPECT_LT(d, 1e-12) << c.task;
+      EXPECT_LT(d, 1e-12) << c.task << " seed " << seed;
     }
     // And g_r is not the same as e (the task is not already symmetric).
     e->reset(1, Config::kE);
