@@ -88,7 +88,7 @@ class FMTransformer : public VelocityNet {
  public:
   static constexpr int64_t kHorizon = 16, kAct = 2, kNObs = 2, kObs = 5, kD = 128;
   static constexpr int64_t kTokens = kHorizon + kNObs + 1;
-  FMTransformer(nn::NormKind norm, nn::Rng& rng)
+  FMTransformer(nn::NormLayer norm, nn::Rng& rng)
       : temb_(kTimeEmb, kTimeOptions),
         emb_act_(kAct, kD, rng),
         emb_obs_(kObs, kD, rng),
@@ -136,7 +136,7 @@ struct Workload {
   int64_t obs_dim, act_dim, batch;
 };
 
-std::unique_ptr<VelocityNet> build(const std::string& key, nn::NormKind norm, nn::Rng& rng) {
+std::unique_ptr<VelocityNet> build(const std::string& key, nn::NormLayer norm, nn::Rng& rng) {
   if (key == "W1") return std::make_unique<FMMLP>(10, 32, 512, rng);
   if (key == "W2") return std::make_unique<FMMLP>(58, 320, 1024, rng);
   if (key == "W3") return std::make_unique<FMTransformer>(norm, rng);
@@ -302,7 +302,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     if (steps < 1) throw std::invalid_argument("--steps must be >= 1");
-    const nn::NormKind norm = nn::parse_norm(norm_name);
+    const nn::NormLayer norm = nn::parse_norm(norm_name);
     if (clock_name != "wall" && clock_name != "cpu")
       throw std::invalid_argument("--clock must be wall or cpu, got '" + clock_name + "'");
     g_cpu_clock = clock_name == "cpu";
@@ -312,7 +312,7 @@ int main(int argc, char** argv) {
                                        {"W3", "fm_transformer", 10, 32, 64},
                                        {"W4", "fm_mlp_pusht_small", 10, 32, 64}};
     std::printf("# symflow threads=%d steps=%d warmup=%d gemm=oneDNN W3norm=%s clock=%s\n", threads,
-                steps, warmup, norm == nn::NormKind::kRMSNorm ? "RMSNorm" : "LayerNorm",
+                steps, warmup, norm == nn::NormLayer::kRMSNorm ? "RMSNorm" : "LayerNorm",
                 clock_name.c_str());
     std::stringstream ss(only);
     std::string key;

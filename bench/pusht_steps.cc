@@ -94,7 +94,7 @@ int main(int argc, char** argv) {
   long steps = 0;
   int successes = 0;
   for (int s = 0; s < episodes; ++s) {
-    env.reset(s, Config::kE);
+    env.reset(s, MirrorSide::kE);
     expert.reset(env, s);
     actions.emplace_back();
     StepResult r;
@@ -115,7 +115,7 @@ int main(int argc, char** argv) {
   // 2. Replay the same actions: env steps alone.
   auto t0 = Clock::now();
   for (int s = 0; s < episodes; ++s) {
-    env.reset(s, Config::kE);
+    env.reset(s, MirrorSide::kE);
     for (const auto& a : actions[s]) env.step(a.data());
   }
   const double t_replay = seconds_since(t0);

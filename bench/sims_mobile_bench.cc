@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
     std::vector<double> a(20);
     const auto t0 = Clock::now();
     for (int e = 0; e < episodes; ++e) {
-      env->reset(100 + e, e % 2 ? Config::kGr : Config::kE);
+      env->reset(100 + e, e % 2 ? MirrorSide::kGr : MirrorSide::kE);
       ex->reset(*env, 100 + e);
       StepResult r;
       do {
@@ -52,7 +52,7 @@ int main(int argc, char** argv) {
     }
     const double t_env = seconds_since(t0);
     // Raw physics on the same model and state (mid-episode, holding position targets).
-    env->reset(7, Config::kE);
+    env->reset(7, MirrorSide::kE);
     const int n_raw = 5000;
     const auto t1 = Clock::now();
     me->raw_physics_steps(n_raw);
@@ -73,7 +73,7 @@ int main(int argc, char** argv) {
                 (std::string(tv[0]) + (tv[1][0] ? std::string("/") + tv[1] : "")).c_str(), succ,
                 episodes, t_env / episodes, steps / t_env, n_raw / t_raw, 1e6 * t_ik / n_ik);
     if (!frames.empty()) {
-      for (Config c : {Config::kE, Config::kGr}) {
+      for (MirrorSide c : {MirrorSide::kE, MirrorSide::kGr}) {
         env->reset(3, c);
         ex->reset(*env, 3);
         std::vector<Image> shots;

@@ -133,7 +133,7 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
   t = now_seconds();
   // Each evaluation's record names the configuration and seed it was run with, taken from the
   // options evaluate() received.
-  auto evaluate_in = [&](sims::Config config, nlohmann::json& record) {
+  auto evaluate_in = [&](sims::MirrorSide config, nlohmann::json& record) {
     fm::EvalOptions eo;
     eo.episodes = budget_.eval_episodes;
     eo.seed = 0;  // the same evaluation episodes for every method and seed (paired comparison)
@@ -145,8 +145,8 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
     return r;
   };
   nlohmann::json eval_e, eval_gr;
-  res.e = evaluate_in(sims::Config::kE, eval_e);
-  res.gr = evaluate_in(sims::Config::kGr, eval_gr);
+  res.e = evaluate_in(sims::MirrorSide::kE, eval_e);
+  res.gr = evaluate_in(sims::MirrorSide::kGr, eval_gr);
   res.eval_seconds = now_seconds() - t;
 
   std::fprintf(stderr, "[%s] %-40s e %.2f  g_r %.2f  (train %.1f s, eval %.1f s)\n",
@@ -176,9 +176,9 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
     fs::create_directories(prefix.parent_path());
     for (int i = 0; i < budget_.render_episodes; ++i) {
       const uint64_t seed = fm::kEvalSeedOffset + i;
-      render_policy_rollout(run_dir.string(), sims::Config::kE, seed,
+      render_policy_rollout(run_dir.string(), sims::MirrorSide::kE, seed,
                             prefix.string() + "-e-" + std::to_string(i));
-      render_policy_rollout(run_dir.string(), sims::Config::kGr, seed,
+      render_policy_rollout(run_dir.string(), sims::MirrorSide::kGr, seed,
                             prefix.string() + "-g_r-" + std::to_string(i));
     }
   }
@@ -197,7 +197,7 @@ Aggregate aggregate(const std::vector<CellResult>& cells) {
   return {spread_of(e), spread_of(gr), spread_of(tot), spread_of(se), spread_of(sg)};
 }
 
-bool render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
+bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, uint64_t seed,
                            const std::string& prefix, int size, int max_frames) {
   fm::Policy policy = fm::Policy::load(run_dir);
   auto env = fm::make_task_env(policy.model().task, policy.model().variant);

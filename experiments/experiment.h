@@ -100,7 +100,7 @@ Aggregate aggregate(const std::vector<CellResult>& cells);
 // Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png, keeping
 // at most `max_frames` evenly spaced frames (software rendering costs tens of ms a frame).
 // Returns whether the rollout succeeded.
-bool render_policy_rollout(const std::string& run_dir, sims::Config config, uint64_t seed,
+bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, uint64_t seed,
                            const std::string& prefix, int size = 192, int max_frames = 60);
 
 // The experiments of the paper; each writes its tables, figures and renders under `out_dir`.

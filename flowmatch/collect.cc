@@ -30,14 +30,14 @@ const char* config_set_name(ConfigSet c) {
 
 namespace {
 
-sims::Config episode_config(ConfigSet set, int i) {
-  if (set == ConfigSet::kE) return sims::Config::kE;
-  if (set == ConfigSet::kGr) return sims::Config::kGr;
-  return i % 2 == 0 ? sims::Config::kE : sims::Config::kGr;
+sims::MirrorSide episode_config(ConfigSet set, int i) {
+  if (set == ConfigSet::kE) return sims::MirrorSide::kE;
+  if (set == ConfigSet::kGr) return sims::MirrorSide::kGr;
+  return i % 2 == 0 ? sims::MirrorSide::kE : sims::MirrorSide::kGr;
 }
 
 // One expert episode on `env`: obs[t] is observed before actions[t] is applied.
-Episode run_episode(sims::Env& env, sims::Expert& expert, uint64_t seed, sims::Config config) {
+Episode run_episode(sims::Env& env, sims::Expert& expert, uint64_t seed, sims::MirrorSide config) {
   const int d_obs = env.obs_dim(), d_act = env.act_dim();
   std::vector<double> obs(d_obs), act(d_act);
   Episode e;

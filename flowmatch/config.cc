@@ -196,7 +196,7 @@ nlohmann::json to_json(const TrainConfig& c) {
   nlohmann::json j;
   j["method"] = method_name(c.method);
   j["integrator"] = integrator_name(c.integrator);
-  j["norm"] = norm_kind_name(c.norm);
+  j["norm"] = norm_stats_name(c.norm);
 #define X(f) j[#f] = c.f;
   SYMFLOW_FM_CONFIG_FIELDS(X)
   if (c.arch == "transformer") {
@@ -276,7 +276,7 @@ TrainConfig train_config_from_json(const nlohmann::json& j, TrainConfig c) {
       continue;
     }
     if (key == "norm") {
-      c.norm = parse_norm_kind(read_field<std::string>(*it, key));
+      c.norm = parse_norm_stats(read_field<std::string>(*it, key));
       continue;
     }
 #define X(f)                                                                \

@@ -82,7 +82,7 @@ struct TrainConfig {
   int integration_steps = 10;  // ODE steps from noise (k = 0) to data (k = 1)
 
   // ---- data ---------------------------------------------------------------------------------
-  NormKind norm = NormKind::kMinMax;
+  NormStats norm = NormStats::kMinMax;
   bool norm_symmetric = true;   // statistics consistent with the reflection (false: baseline only)
   double val_fraction = 0.1;    // episodes held out for validation loss
   bool only_successful = true;  // train on the expert's successful episodes only

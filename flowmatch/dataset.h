@@ -29,7 +29,7 @@ struct Episode {
   std::vector<float> obs;      // (T x d_obs), row-major
   std::vector<float> actions;  // (T x d_act), row-major
   uint64_t seed = 0;           // the Env::reset() seed
-  sims::Config config = sims::Config::kE;
+  sims::MirrorSide config = sims::MirrorSide::kE;
   bool success = false;  // the expert's episode met the task's success test
 
   const float* obs_at(int t, int d_obs) const { return obs.data() + int64_t(t) * d_obs; }

@@ -6,7 +6,7 @@
 // seeded by (seed, i), so the result does not depend on the number of threads.
 //
 // Example:
-//   fm::EvalOptions o;  o.config = sims::Config::kGr;  o.episodes = 50;
+//   fm::EvalOptions o;  o.config = sims::MirrorSide::kGr;  o.episodes = 50;
 //   fm::EvalResult r = fm::evaluate("runs/box_lift_symaug", o);
 //   std::printf("%.2f +- %.2f\n", r.success_rate, r.std_error);
 #pragma once
@@ -24,7 +24,7 @@ namespace symflow::fm {
 constexpr uint64_t kEvalSeedOffset = 1000000;
 
 struct EvalOptions {
-  sims::Config config = sims::Config::kE;
+  sims::MirrorSide config = sims::MirrorSide::kE;
   int episodes = 50;
   uint64_t seed = 0;
   int threads = 2;

@@ -7,13 +7,13 @@
 
 namespace symflow::fm {
 
-NormKind parse_norm_kind(const std::string& s) {
-  if (s == "minmax") return NormKind::kMinMax;
-  if (s == "meanstd") return NormKind::kMeanStd;
+NormStats parse_norm_stats(const std::string& s) {
+  if (s == "minmax") return NormStats::kMinMax;
+  if (s == "meanstd") return NormStats::kMeanStd;
   throw std::invalid_argument("unknown normaliser kind '" + s + "': expected minmax or meanstd");
 }
 
-const char* norm_kind_name(NormKind k) { return k == NormKind::kMinMax ? "minmax" : "meanstd"; }
+const char* norm_stats_name(NormStats k) { return k == NormStats::kMinMax ? "minmax" : "meanstd"; }
 
 Normalizer Normalizer::identity(int d) {
   Normalizer n;
@@ -38,7 +38,7 @@ Normalizer Normalizer::from_stats(std::vector<float> offset, std::vector<float> 
 }
 
 Normalizer Normalizer::fit(const float* x, int64_t n, int d, const eq::SignedPerm& rho,
-                           NormKind kind, bool symmetric) {
+                           NormStats kind, bool symmetric) {
   if (n < 1) throw std::invalid_argument("Normalizer::fit: no data rows");
   // Raw per-dimension centre (mid-range or mean), in double.
   std::vector<double> lo(d, INFINITY), hi(d, -INFINITY), mean(d, 0.0);
@@ -51,7 +51,7 @@ Normalizer Normalizer::fit(const float* x, int64_t n, int d, const eq::SignedPer
     }
   std::vector<double> centre(d);
   for (int i = 0; i < d; ++i)
-    centre[i] = kind == NormKind::kMinMax ? 0.5 * (lo[i] + hi[i]) : mean[i] / double(n);
+    centre[i] = kind == NormStats::kMinMax ? 0.5 * (lo[i] + hi[i]) : mean[i] / double(n);
 
   // Cycles of rho's permutation; each dimension's cycle id and its accumulated sign t_j, with
   // t_{perm[j]} = t_j * sign_j along the cycle (so offset_j = t_j * c is rho-invariant).
@@ -98,7 +98,7 @@ Normalizer Normalizer::fit(const float* x, int64_t n, int d, const eq::SignedPer
     double s = 0.0;
     for (int m : members) {
       double om = offset[m];
-      if (kind == NormKind::kMinMax) {
+      if (kind == NormStats::kMinMax) {
         s = std::max(s, std::max(std::abs(hi[m] - om), std::abs(lo[m] - om)));
       } else {
         double ss = 0.0;
@@ -109,7 +109,7 @@ Normalizer Normalizer::fit(const float* x, int64_t n, int d, const eq::SignedPer
         s += ss / double(n);
       }
     }
-    if (kind == NormKind::kMeanStd) s = std::sqrt(s / double(members.size()));
+    if (kind == NormStats::kMeanStd) s = std::sqrt(s / double(members.size()));
     // A constant dimension keeps scale 1 (no division by ~0).
     float sf = s > 1e-6 ? float(s) : 1.0f;
     for (int m : members) scale[m] = sf;

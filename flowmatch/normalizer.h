@@ -20,12 +20,14 @@
 
 namespace symflow::fm {
 
-enum class NormKind {
+// Which statistics the data normaliser is fitted to (nn::NormLayer, the normalisation layer inside
+// a network, is another thing).
+enum class NormStats {
   kMinMax,   // centre of the range, half-width (Diffusion Policy's choice): data in [-1, 1]
   kMeanStd,  // mean, standard deviation
 };
-NormKind parse_norm_kind(const std::string& s);  // "minmax" or "meanstd"
-const char* norm_kind_name(NormKind k);
+NormStats parse_norm_stats(const std::string& s);  // "minmax" or "meanstd"
+const char* norm_stats_name(NormStats k);
 
 class Normalizer {
  public:
@@ -34,7 +36,7 @@ class Normalizer {
   static Normalizer identity(int d);
   // Fits on n rows of d values (x is n x d, row-major). With `symmetric`, the statistics are made
   // consistent with `rho` as described above (rho must have size d); otherwise `rho` is ignored.
-  static Normalizer fit(const float* x, int64_t n, int d, const eq::SignedPerm& rho, NormKind kind,
+  static Normalizer fit(const float* x, int64_t n, int d, const eq::SignedPerm& rho, NormStats kind,
                         bool symmetric = true);
   // From explicit statistics (checkpoints); throws on size mismatch or a non-positive scale.
   static Normalizer from_stats(std::vector<float> offset, std::vector<float> scale);

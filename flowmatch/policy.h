@@ -11,7 +11,7 @@
 // Example (one environment):
 //   fm::Policy policy = fm::Policy::load("runs/box_lift_symaug");
 //   policy.reset(1, /*noise_seed=*/7);
-//   env->reset(seed, sims::Config::kGr);
+//   env->reset(seed, sims::MirrorSide::kGr);
 //   while (!done) { env->observe(obs); policy.act(obs, action); done = env->step(action).done; }
 #pragma once
 

@@ -22,13 +22,13 @@ eq::SignedPerm ToyReachEnv::act_reflection() const {
   return p;
 }
 
-void ToyReachEnv::reset(uint64_t seed, sims::Config config) {
+void ToyReachEnv::reset(uint64_t seed, sims::MirrorSide config) {
   Rng rng(seed * 0x9E3779B97F4A7C15ull + 17);
   agent_[0] = -0.1 + 0.2 * uniform01(rng);
   agent_[1] = 0.1 * uniform01(rng);
   goal_[0] = 0.3 + 0.5 * uniform01(rng);
   goal_[1] = 0.3 + 0.5 * uniform01(rng);
-  if (config == sims::Config::kGr) {
+  if (config == sims::MirrorSide::kGr) {
     agent_[0] = -agent_[0];
     goal_[0] = -goal_[0];
   }

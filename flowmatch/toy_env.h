@@ -27,7 +27,7 @@ class ToyReachEnv : public sims::Env {
   const std::vector<std::string>& act_names() const override { return act_names_; }
   eq::SignedPerm obs_reflection() const override;
   eq::SignedPerm act_reflection() const override;
-  void reset(uint64_t seed, sims::Config config) override;
+  void reset(uint64_t seed, sims::MirrorSide config) override;
   void observe(double* obs) const override;
   sims::StepResult step(const double* action) override;
   bool success() const override;

@@ -109,7 +109,7 @@ class TransformerVelocity : public VelocityField {
                                         .heads = c.heads,
                                         .ffn = 4 * int64_t(c.tf_width),
                                         .ffn_act = ad::Act::kGELU,
-                                        .norm = nn::NormKind::kRMSNorm,
+                                        .norm = nn::NormLayer::kRMSNorm,
                                         .layers = c.tf_layers,
                                         .final_norm = true},
                  rng),

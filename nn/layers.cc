@@ -100,16 +100,16 @@ ad::Var<T> LayerNorm<T>::forward(ad::Var<T> x) const {
   return ad::layer_norm(x, param_on(x, *weight_), b, eps_);
 }
 
-NormKind parse_norm(const std::string& name) {
-  if (name == "layernorm") return NormKind::kLayerNorm;
-  if (name == "rmsnorm") return NormKind::kRMSNorm;
+NormLayer parse_norm(const std::string& name) {
+  if (name == "layernorm") return NormLayer::kLayerNorm;
+  if (name == "rmsnorm") return NormLayer::kRMSNorm;
   throw std::invalid_argument("parse_norm: unknown norm '" + name +
                               "' (expected 'layernorm' or 'rmsnorm')");
 }
 
 template <class T>
-std::unique_ptr<UnaryModule<T>> make_norm(NormKind kind, int64_t dim) {
-  if (kind == NormKind::kRMSNorm) return std::make_unique<RMSNorm<T>>(dim);
+std::unique_ptr<UnaryModule<T>> make_norm(NormLayer kind, int64_t dim) {
+  if (kind == NormLayer::kRMSNorm) return std::make_unique<RMSNorm<T>>(dim);
   return std::make_unique<LayerNorm<T>>(dim);
 }
 
@@ -217,7 +217,7 @@ template class SinusoidalTimeEmbedding<float>;
 template class SinusoidalTimeEmbedding<double>;
 template class LearnedPositionalEmbedding<float>;
 template class LearnedPositionalEmbedding<double>;
-template std::unique_ptr<UnaryModule<float>> make_norm<float>(NormKind, int64_t);
-template std::unique_ptr<UnaryModule<double>> make_norm<double>(NormKind, int64_t);
+template std::unique_ptr<UnaryModule<float>> make_norm<float>(NormLayer, int64_t);
+template std::unique_ptr<UnaryModule<double>> make_norm<double>(NormLayer, int64_t);
 
 }  // namespace symflow::nn

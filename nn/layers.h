@@ -97,11 +97,13 @@ class LayerNorm : public UnaryModule<T> {
   ad::Param<T>* bias_ = nullptr;
 };
 
-enum class NormKind : uint8_t { kLayerNorm, kRMSNorm };
+// Which normalisation layer a network uses between its blocks (the data normaliser of flowmatch,
+// fm::NormStats, is another thing).
+enum class NormLayer : uint8_t { kLayerNorm, kRMSNorm };
 // "layernorm" / "rmsnorm" (throws std::invalid_argument naming the string otherwise).
-NormKind parse_norm(const std::string& name);
+NormLayer parse_norm(const std::string& name);
 template <class T>
-std::unique_ptr<UnaryModule<T>> make_norm(NormKind kind, int64_t dim);
+std::unique_ptr<UnaryModule<T>> make_norm(NormLayer kind, int64_t dim);
 
 struct SinusoidalOptions {
   double scale = 1.0;           // the time is multiplied by this first (e.g. 100 for k in [0, 1])

@@ -54,7 +54,7 @@ struct TransformerOptions {
   int heads = 4;                         // attention heads (d_model % heads == 0)
   int64_t ffn = 512;                     // hidden width of the feed-forward block
   ad::Act ffn_act = ad::Act::kGELUErf;   // PyTorch's activation='gelu' is the exact erf form
-  NormKind norm = NormKind::kLayerNorm;  // LayerNorm (as PyTorch) or RMSNorm
+  NormLayer norm = NormLayer::kLayerNorm;  // LayerNorm (as PyTorch) or RMSNorm
   int layers = 4;                        // TransformerEncoder: number of blocks
   bool final_norm = true;                // TransformerEncoder: a norm after the last block
 };

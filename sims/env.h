@@ -12,10 +12,12 @@
 
 namespace symflow::sims {
 
-// The two configurations of every task: the original `e` and its mirror image `g_r`.
-enum class Config { kE, kGr };
-inline const char* config_name(Config c) { return c == Config::kE ? "e" : "g_r"; }
-Config parse_config(const std::string& s);  // "e" or "g_r"; throws std::invalid_argument otherwise
+// The two configurations of every task, the sides of the mirror: the original `e` and its mirror
+// image `g_r` (the paper calls them configurations; config_name, parse_config and the `config`
+// fields keep that word).
+enum class MirrorSide { kE, kGr };
+inline const char* config_name(MirrorSide c) { return c == MirrorSide::kE ? "e" : "g_r"; }
+MirrorSide parse_config(const std::string& s);  // "e" or "g_r"; throws std::invalid_argument otherwise
 
 struct StepResult {
   double reward = 0.0;   // task reward after the step
@@ -48,7 +50,7 @@ class Env {
 
   // Starts an episode. For the same seed, the g_r episode starts in the exact mirror image of
   // the e episode's initial state.
-  virtual void reset(uint64_t seed, Config config) = 0;
+  virtual void reset(uint64_t seed, MirrorSide config) = 0;
   virtual void observe(double* obs) const = 0;          // obs (obs_dim)
   virtual StepResult step(const double* action) = 0;   // action (act_dim); one control step
   virtual bool success() const = 0;

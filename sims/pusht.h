@@ -90,7 +90,7 @@ class PushTEnv final : public Env {
 
   // Draws the e state from the seed (block origin strictly in u + v < 0, agent not touching the
   // T, the T inside the walls); g_r is the exact mirror of e's state for the same seed.
-  void reset(uint64_t seed, Config config) override;
+  void reset(uint64_t seed, MirrorSide config) override;
   void observe(double* obs) const override;
   // Throws std::invalid_argument on a NaN or infinite action component.
   StepResult step(const double* action) override;
@@ -108,7 +108,7 @@ class PushTEnv final : public Env {
   Image render(int width, int height) const override;
 
   // Privileged access for the expert, tests and drawing.
-  Config config() const { return config_; }
+  MirrorSide config() const { return config_; }
   pusht::Pose block_pose() const;                // T origin and angle
   std::array<double, 2> block_cog() const;       // centre of gravity, px
   std::array<double, 2> agent_position() const;  // px
@@ -124,7 +124,7 @@ class PushTEnv final : public Env {
 
   bool keypoints_;
   std::vector<std::string> obs_names_, act_names_;
-  Config config_ = Config::kE;
+  MirrorSide config_ = MirrorSide::kE;
   int steps_ = 0;
   std::unique_ptr<b2World> world_;
   b2Body* agent_ = nullptr;

@@ -132,7 +132,7 @@ void PushTEnv::build_world(const std::vector<double>& s) {
   agent_->CreateFixture(&af);
 }
 
-void PushTEnv::reset(uint64_t seed, Config config) {
+void PushTEnv::reset(uint64_t seed, MirrorSide config) {
   Rng rng(seed * 0x2545F4914F6CDD1Dull + 0x632BE59BD9B4E019ull);  // common/rng.h: portable draws
   double au = 0, av = 0;
   Pose block;
@@ -168,7 +168,7 @@ void PushTEnv::reset(uint64_t seed, Config config) {
                             to_px(to_m(block.v + c * kCogY)),
                             static_cast<double>(static_cast<float>(block.theta)),
                             0.0};
-  if (config == Config::kGr) st = mirror_state(st);
+  if (config == MirrorSide::kGr) st = mirror_state(st);
   restore(st);
   config_ = config;
 }

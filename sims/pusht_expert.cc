@@ -49,7 +49,7 @@ void PushTExpert::reset(const Env& env, uint64_t seed) {
   const auto* pt = dynamic_cast<const PushTEnv*>(&env);
   if (!pt) throw std::invalid_argument("PushTExpert::reset: the environment is not a PushTEnv");
   rng_.seed(seed * 0xD1B54A32D192ED03ull + 0x8CB92BA72F3D8DD7ull);
-  lateral_sign_ = pt->config() == Config::kGr ? -1.0 : 1.0;
+  lateral_sign_ = pt->config() == MirrorSide::kGr ? -1.0 : 1.0;
   route_.clear();
   next_ = 0;
   at_waypoint_ = 0;

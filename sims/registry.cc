@@ -6,9 +6,9 @@
 
 namespace symflow::sims {
 
-Config parse_config(const std::string& s) {
-  if (s == "e") return Config::kE;
-  if (s == "g_r" || s == "gr") return Config::kGr;
+MirrorSide parse_config(const std::string& s) {
+  if (s == "e") return MirrorSide::kE;
+  if (s == "g_r" || s == "gr") return MirrorSide::kGr;
   throw std::invalid_argument("unknown configuration '" + s + "': expected 'e' or 'g_r'");
 }
 

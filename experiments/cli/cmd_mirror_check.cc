@@ -24,8 +24,8 @@ void run_mirror_check(const std::string& task, const std::string& variant, uint6
                                 "'");
   auto e = sims::make_env(task, variant), g = sims::make_env(task, variant);
   auto xe = sims::make_expert(*e), xg = sims::make_expert(*g);
-  e->reset(seed, sims::Config::kE);
-  g->reset(seed, sims::Config::kGr);
+  e->reset(seed, sims::MirrorSide::kE);
+  g->reset(seed, sims::MirrorSide::kGr);
   xe->reset(*e, seed);
   xg->reset(*g, seed);
   const eq::SignedPerm ro = e->obs_reflection(), ra = e->act_reflection();

@@ -47,14 +47,14 @@ void run_render(const RenderArgs& a) {
   if (a.out.empty()) throw std::invalid_argument("render --out: empty prefix");
   if (!a.policy.empty()) {
     // A trained policy: its run folder names the task and variant.
-    const sims::Config cfg = sims::parse_config(a.config);
+    const sims::MirrorSide cfg = sims::parse_config(a.config);
     const bool ok = exp::render_policy_rollout(a.policy, cfg, a.seed, a.out, a.size, 10000);
     std::printf("policy %s config %s seed %llu: %s -> %s.gif, %s.png\n", a.policy.c_str(),
                 sims::config_name(cfg), static_cast<unsigned long long>(a.seed),
                 ok ? "success" : "no success", a.out.c_str(), a.out.c_str());
     return;
   }
-  const sims::Config cfg = sims::parse_config(a.config);
+  const sims::MirrorSide cfg = sims::parse_config(a.config);
   auto env = sims::make_env(a.task, a.variant);
   env->reset(a.seed, cfg);
   auto expert = sims::make_expert(*env);

@@ -68,9 +68,9 @@ int main(int argc, char** argv) {
       // 3. Evaluate in both configurations on seeds disjoint from the demonstrations'.
       fm::EvalOptions eo;
       eo.episodes = smoke ? 10 : 50;
-      eo.config = sims::Config::kE;
+      eo.config = sims::MirrorSide::kE;
       fm::EvalResult re = fm::evaluate(run, env, eo);
-      eo.config = sims::Config::kGr;
+      eo.config = sims::MirrorSide::kGr;
       fm::EvalResult rg = fm::evaluate(run, env, eo);
       std::printf("| %s | %.2f +- %.2f | %.2f +- %.2f | %.2f |   (%lld steps, %.1f s)\n", m.c_str(),
                   re.success_rate, re.std_error, rg.success_rate, rg.std_error,

@@ -86,7 +86,7 @@ class ScriptedExpert : public Expert {
     const auto* me = dynamic_cast<const MobileEnv*>(&env);
     if (!me)
       throw std::invalid_argument("mobile expert: env '" + env.task() + "' is not a MobileEnv");
-    mirror_ = me->config() == Config::kGr;
+    mirror_ = me->config() == MirrorSide::kGr;
     dt_ = env.control_dt();
     obs_refl_ = env.obs_reflection();
     act_refl_ = env.act_reflection();

@@ -74,7 +74,7 @@ void MobileEnv::init() {
   obs_.assign(obs_dim(), 0.0);
 }
 
-void MobileEnv::reset(uint64_t seed, Config config) {
+void MobileEnv::reset(uint64_t seed, MirrorSide config) {
   seed_ = seed;
   config_ = config;
   steps_ = 0;
@@ -94,7 +94,7 @@ void MobileEnv::reset(uint64_t seed, Config config) {
   std::fill(task_state_.begin(), task_state_.end(), 0.0);
   Rng rng(seed * 0x9E3779B97F4A7C15ull + 0x5DEECE66Dull);
   sample(rng);
-  if (config == Config::kGr) {
+  if (config == MirrorSide::kGr) {
     std::vector<double> tmp(m->nq);
     mirror_qpos(m, data_->qpos, tmp.data());
     std::copy(tmp.begin(), tmp.end(), data_->qpos);
@@ -225,7 +225,7 @@ std::vector<double> MobileEnv::snapshot() const {
   s.push_back(data_->time);
   s.push_back(steps_);
   s.push_back(success_ ? 1 : 0);
-  s.push_back(config_ == Config::kE ? 0 : 1);
+  s.push_back(config_ == MirrorSide::kE ? 0 : 1);
   s.insert(s.end(), data_->qpos, data_->qpos + m->nq);
   s.insert(s.end(), data_->qvel, data_->qvel + m->nv);
   s.insert(s.end(), data_->act, data_->act + m->na);
@@ -248,7 +248,7 @@ void MobileEnv::restore(const std::vector<double>& st) {
   data_->time = *p++;
   steps_ = static_cast<int>(*p++);
   success_ = *p++ != 0;
-  config_ = *p++ == 0 ? Config::kE : Config::kGr;
+  config_ = *p++ == 0 ? MirrorSide::kE : MirrorSide::kGr;
   std::copy(p, p + m->nq, data_->qpos), p += m->nq;
   std::copy(p, p + m->nv, data_->qvel), p += m->nv;
   std::copy(p, p + m->na, data_->act), p += m->na;

@@ -54,7 +54,7 @@ class MobileEnv : public Env {
   eq::SignedPerm obs_reflection() const override { return obs_refl_; }
   eq::SignedPerm act_reflection() const override { return act_refl_; }
 
-  void reset(uint64_t seed, Config config) override;
+  void reset(uint64_t seed, MirrorSide config) override;
   void observe(double* obs) const override;
   StepResult step(const double* action) override;
   bool success() const override { return success_; }
@@ -68,7 +68,7 @@ class MobileEnv : public Env {
   Image render(int width, int height) const override;
 
   // Extras for tests, experts and benchmarks.
-  Config config() const { return config_; }
+  MirrorSide config() const { return config_; }
   uint64_t seed() const { return seed_; }
   const mjModel* model() const { return model_.get(); }
   const mjData* data() const { return data_; }
@@ -120,7 +120,7 @@ class MobileEnv : public Env {
   mjData* data_ = nullptr;
   std::unique_ptr<WholeBodyController> ctrl_;
   std::vector<double> task_state_;
-  Config config_ = Config::kE;
+  MirrorSide config_ = MirrorSide::kE;
   uint64_t seed_ = 0;
   int steps_ = 0;
   bool success_ = false;

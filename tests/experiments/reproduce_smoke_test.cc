@@ -165,7 +165,7 @@ void expect_table_numbers_in_unit_range(const fs::path& stem) {
 void expect_reevaluation_matches(const fs::path& run_dir, const nlohmann::json& record,
                                  int episodes) {
   SCOPED_TRACE(run_dir.string());
-  for (const sims::Config config : {sims::Config::kE, sims::Config::kGr}) {
+  for (const sims::MirrorSide config : {sims::MirrorSide::kE, sims::MirrorSide::kGr}) {
     fm::EvalOptions eo;
     eo.episodes = episodes;
     eo.seed = 0;
@@ -227,7 +227,7 @@ TEST_F(ReproduceSmoke, Table1) {
   fm::DemoDataset d =
       fm::load_dataset((root() / "table1" / "data" / "box_lift-default-e-3.h5").string());
   EXPECT_EQ(d.episodes.size(), 3u);
-  for (const auto& ep : d.episodes) EXPECT_EQ(ep.config, sims::Config::kE);
+  for (const auto& ep : d.episodes) EXPECT_EQ(ep.config, sims::MirrorSide::kE);
   // Policy renders in e and g_r.
   for (const char* c : {"e", "g_r"}) {
     const fs::path png = root() / "table1" / "renders" / "box_lift-default-e-3" / "symaug" /

@@ -18,7 +18,7 @@
 
 namespace fm = symflow::fm;
 namespace eq = symflow::eq;
-using symflow::sims::Config;
+using symflow::sims::MirrorSide;
 
 namespace {
 
@@ -37,7 +37,7 @@ fm::DemoDataset small_dataset() {
     fm::Episode e;
     e.length = 4 + i;
     e.seed = 1000 + i;
-    e.config = i % 2 ? Config::kGr : Config::kE;
+    e.config = i % 2 ? MirrorSide::kGr : MirrorSide::kE;
     e.success = i != 1;
     for (int t = 0; t < e.length; ++t) {
       for (int d = 0; d < 3; ++d) e.obs.push_back(float(100 * i + 10 * t + d));
@@ -210,7 +210,7 @@ TEST(Collect, ToyExpertSucceedsAndIsIndependentOfThreads) {
   EXPECT_GE(one.success_rate(), 0.9);
   for (int i = 0; i < 12; ++i) {
     EXPECT_EQ(one.episodes[i].seed, 7u + i);
-    EXPECT_EQ(one.episodes[i].config, i % 2 ? Config::kGr : Config::kE);
+    EXPECT_EQ(one.episodes[i].config, i % 2 ? MirrorSide::kGr : MirrorSide::kE);
     // e puts the goal right, g_r left.
     EXPECT_EQ(one.episodes[i].obs[2] > 0, i % 2 == 0);
   }
@@ -224,8 +224,8 @@ TEST(Collect, ToyExpertSucceedsAndIsIndependentOfThreads) {
 
 TEST(Collect, MirroredEpisodeStartsInTheMirrorImage) {
   fm::ToyReachEnv a, b;
-  a.reset(5, Config::kE);
-  b.reset(5, Config::kGr);
+  a.reset(5, MirrorSide::kE);
+  b.reset(5, MirrorSide::kGr);
   double oa[4], ob[4], ra[4];
   a.observe(oa);
   b.observe(ob);
@@ -256,7 +256,7 @@ TEST(Normalizer, CommutesExactlyWithSignedPermutations) {
     std::vector<float> x(n * d);
     for (int t = 0; t < n; ++t)
       for (int i = 0; i < d; ++i) x[t * d + i] = 3.0f * i + (1.0f + i) * g(rng);
-    for (fm::NormKind kind : {fm::NormKind::kMinMax, fm::NormKind::kMeanStd}) {
+    for (fm::NormStats kind : {fm::NormStats::kMinMax, fm::NormStats::kMeanStd}) {
       fm::Normalizer nz = fm::Normalizer::fit(x.data(), n, d, rho, kind, true);
       fm::Normalizer plain = fm::Normalizer::fit(x.data(), n, d, rho, kind, false);
       int plain_mismatch = 0;
@@ -284,7 +284,7 @@ TEST(Normalizer, CommutesExactlyWithSignedPermutations) {
 TEST(Normalizer, MinMaxMapsDataAndItsMirrorIntoUnitBox) {
   eq::SignedPerm rho{{1, 0, 2}, {1, 1, -1}};
   std::vector<float> x = {0, 5, 1, 2, 7, 3, 4, 6, 2};  // 3 rows
-  fm::Normalizer nz = fm::Normalizer::fit(x.data(), 3, 3, rho, fm::NormKind::kMinMax);
+  fm::Normalizer nz = fm::Normalizer::fit(x.data(), 3, 3, rho, fm::NormStats::kMinMax);
   EXPECT_EQ(nz.offset()[2], 0.0f);          // a negated dimension is centred at 0
   EXPECT_EQ(nz.scale()[0], nz.scale()[1]);  // swapped dimensions share a scale
   EXPECT_EQ(nz.offset()[0], nz.offset()[1]);

@@ -319,7 +319,7 @@ fm::TrainConfig reach_config(fm::Method m, const std::string& equivnet_arch) {
 
 // Mean |first sampled action - expert action| from the start states of unseen episodes in
 // configuration `cfg`, in raw action units (the expert's own noise is 0.05 per component).
-double first_action_error(fm::Policy& p, symflow::sims::Config cfg, int episodes) {
+double first_action_error(fm::Policy& p, symflow::sims::MirrorSide cfg, int episodes) {
   fm::ToyReachEnv env;
   fm::ToyReachExpert expert;
   const int H = p.model().config.obs_horizon, Tp = p.model().config.pred_horizon;
@@ -364,7 +364,7 @@ TEST(TransformerVelocity, LearnsToyReachAndEtransformerTransfers) {
   for (const Case& k : cases) {
     fm::Trainer t(reach_config(k.method, k.arch), demos);
     fm::Policy untrained(t.ema_model());
-    const double err0 = first_action_error(untrained, symflow::sims::Config::kE, 40);
+    const double err0 = first_action_error(untrained, symflow::sims::MirrorSide::kE, 40);
     auto t0 = std::chrono::steady_clock::now();
     double first = 0, last = 0;
     const int64_t steps = t.model().config.steps;
@@ -375,8 +375,8 @@ TEST(TransformerVelocity, LearnsToyReachAndEtransformerTransfers) {
     }
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     fm::Policy p(t.ema_model());
-    const double err_e = first_action_error(p, symflow::sims::Config::kE, 40);
-    const double err_g = first_action_error(p, symflow::sims::Config::kGr, 40);
+    const double err_e = first_action_error(p, symflow::sims::MirrorSide::kE, 40);
+    const double err_g = first_action_error(p, symflow::sims::MirrorSide::kGr, 40);
     const bool eqv = k.method == fm::Method::kEquivNet;
     const char* name = eqv ? "etransformer equivnet" : "transformer baseline";
     std::printf(

@@ -165,7 +165,7 @@ TEST(LayerNorm, StandardisesRowsAndGradchecks) {
   jitter(norm, 6);
   auto r = check_module(norm, x, [&](Var<double> v) { return norm.forward(v); });
   EXPECT_TRUE(r.passed()) << r.summary();
-  EXPECT_EQ(parse_norm("rmsnorm"), NormKind::kRMSNorm);
+  EXPECT_EQ(parse_norm("rmsnorm"), NormLayer::kRMSNorm);
   EXPECT_THROW(parse_norm("batchnorm"), std::invalid_argument);
 }
 
@@ -245,13 +245,13 @@ TEST(MultiHeadAttention, CrossAttentionGradchecks) {
 }
 
 TEST(TransformerEncoderLayer, GradchecksWithLayerNormAndRMSNorm) {
-  for (NormKind kind : {NormKind::kLayerNorm, NormKind::kRMSNorm}) {
+  for (NormLayer kind : {NormLayer::kLayerNorm, NormLayer::kRMSNorm}) {
     Rng rng(8);
     TransformerEncoderLayer<double> layer({.d_model = 8, .heads = 2, .ffn = 12, .norm = kind}, rng);
     jitter(layer, 9);
     Param<double> x = random_input({2, 4, 8}, 18);
     auto r = check_module(layer, x, [&](Var<double> v) { return layer.forward(v); });
-    EXPECT_TRUE(r.passed()) << (kind == NormKind::kRMSNorm ? "rmsnorm: " : "layernorm: ")
+    EXPECT_TRUE(r.passed()) << (kind == NormLayer::kRMSNorm ? "rmsnorm: " : "layernorm: ")
                             << r.summary();
   }
 }
@@ -259,7 +259,7 @@ TEST(TransformerEncoderLayer, GradchecksWithLayerNormAndRMSNorm) {
 TEST(TransformerEncoder, StackGradchecksAndIsPermutationEquivariant) {
   Rng rng(9);
   TransformerEncoder<double> enc(
-      {.d_model = 8, .heads = 2, .ffn = 12, .norm = NormKind::kRMSNorm, .layers = 2}, rng);
+      {.d_model = 8, .heads = 2, .ffn = 12, .norm = NormLayer::kRMSNorm, .layers = 2}, rng);
   jitter(enc, 10);
   Param<double> x = random_input({1, 4, 8}, 19);
   auto r = check_module(enc, x, [&](Var<double> v) { return enc.forward(v); },

@@ -34,7 +34,7 @@ struct TokenNet : nn::Module<double> {
                                    .heads = 2,
                                    .ffn = 16,
                                    .ffn_act = ad::Act::kGELU,
-                                   .norm = nn::NormKind::kRMSNorm,
+                                   .norm = nn::NormLayer::kRMSNorm,
                                    .layers = 2,
                                    .final_norm = true},
             rng),

@@ -51,8 +51,8 @@ TEST(MobileEnv, MirroredResetIsTheMirrorImage) {
     // 40 seeds: resets are cheap, and seed 22 of box_lift was the one whose state (the solver's
     // warm start left by mj_forward) was not mirrored until reset cleared it.
     for (uint64_t seed = 1; seed <= 40; ++seed) {
-      e->reset(seed, Config::kE);
-      g->reset(seed, Config::kGr);
+      e->reset(seed, MirrorSide::kE);
+      g->reset(seed, MirrorSide::kGr);
       EXPECT_LT(mirror_deviation(*e, *g), 1e-12) << c.task << " seed " << seed;
       // mirror_state of e's state is g's state.
       const std::vector<double> ms = e->mirror_state(e->snapshot()), gs = g->snapshot();
@@ -62,11 +62,11 @@ TEST(MobileEnv, MirroredResetIsTheMirrorImage) {
       EXPECT_LT(d, 1e-12) << c.task << " seed " << seed;
     }
     // And g_r is not the same as e (the task is not already symmetric).
-    e->reset(1, Config::kE);
-    g->reset(1, Config::kE);
+    e->reset(1, MirrorSide::kE);
+    g->reset(1, MirrorSide::kE);
     std::vector<double> a(e->obs_dim()), b(e->obs_dim());
     e->observe(a.data());
-    g->reset(1, Config::kGr);
+    g->reset(1, MirrorSide::kGr);
     g->observe(b.data());
     double diff = 0;
     for (int i = 0; i < e->obs_dim(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]));
@@ -85,8 +85,8 @@ MirrorRun mirror_run(const std::string& task, const std::string& variant, uint64
                      int max_steps) {
   auto e = make_env(task, variant), g = make_env(task, variant);
   auto xe = make_expert(*e), xg = make_expert(*g);
-  e->reset(seed, Config::kE);
-  g->reset(seed, Config::kGr);
+  e->reset(seed, MirrorSide::kE);
+  g->reset(seed, MirrorSide::kGr);
   xe->reset(*e, seed);
   xg->reset(*g, seed);
   MirrorRun r;
@@ -128,8 +128,8 @@ TEST(MobileEnv, ExpertEpisodesStayMirroredAndSucceed) {
 TEST(MobileEnv, SameSeedSameEpisodeAndRestoreReplays) {
   auto a = make_env("box_lift"), b = make_env("box_lift");
   auto xa = make_expert(*a), xb = make_expert(*b);
-  a->reset(9, Config::kE);
-  b->reset(9, Config::kE);
+  a->reset(9, MirrorSide::kE);
+  b->reset(9, MirrorSide::kE);
   xa->reset(*a, 9);
   xb->reset(*b, 9);
   std::vector<double> act(20), oa(a->obs_dim()), ob(a->obs_dim());
@@ -157,7 +157,7 @@ TEST(MobileEnv, SameSeedSameEpisodeAndRestoreReplays) {
 
 TEST(MobileEnv, BadStatesAndActionsAreClearErrors) {
   auto env = make_env("cabinet_open");
-  env->reset(1, Config::kE);
+  env->reset(1, MirrorSide::kE);
   std::vector<double> act(20, 0.0), s = env->snapshot();
   act[0] = std::nan("");
   try {

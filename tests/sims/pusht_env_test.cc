@@ -73,8 +73,8 @@ TEST(PushTEnv, NamesAndReflections) {
 TEST(PushTEnv, ResetLawAndMirroredStart) {
   PushTEnv e(false), g(false);
   for (uint64_t seed = 0; seed < 200; ++seed) {
-    e.reset(seed, Config::kE);
-    g.reset(seed, Config::kGr);
+    e.reset(seed, MirrorSide::kE);
+    g.reset(seed, MirrorSide::kGr);
     const Pose pe = e.block_pose(), pg = g.block_pose();
     ASSERT_LT(pe.u + pe.v, 0.0) << "seed " << seed;
     ASSERT_GT(pg.u + pg.v, 0.0) << "seed " << seed;
@@ -92,9 +92,9 @@ TEST(PushTEnv, ResetLawAndMirroredStart) {
     ASSERT_EQ(e.steps(), 0);
   }
   // Different seeds give different starts.
-  e.reset(1, Config::kE);
+  e.reset(1, MirrorSide::kE);
   const auto s1 = e.snapshot();
-  e.reset(2, Config::kE);
+  e.reset(2, MirrorSide::kE);
   EXPECT_NE(s1, e.snapshot());
 }
 
@@ -104,7 +104,7 @@ TEST(PushTEnv, ObservationReflectionMatchesMirrorState) {
     const auto ro = env.obs_reflection();
     std::vector<double> o(env.obs_dim()), om(env.obs_dim()), ref(env.obs_dim());
     for (uint64_t seed = 0; seed < 20; ++seed) {
-      env.reset(seed, Config::kE);
+      env.reset(seed, MirrorSide::kE);
       mir.restore(env.mirror_state(env.snapshot()));
       env.observe(o.data());
       mir.observe(om.data());
@@ -119,8 +119,8 @@ TEST(PushTEnv, ObservationReflectionMatchesMirrorState) {
 // the largest |rho_O o_t - o'_t| over the first `horizon` steps.
 double mirror_deviation(uint64_t seed, int horizon, std::vector<double>* per_step = nullptr) {
   PushTEnv e(true), g(true);
-  e.reset(seed, Config::kE);
-  g.reset(seed, Config::kGr);
+  e.reset(seed, MirrorSide::kE);
+  g.reset(seed, MirrorSide::kGr);
   PushTExpert expert;
   expert.reset(e, seed);
   const auto ro = e.obs_reflection(), ra = e.act_reflection();
@@ -167,8 +167,8 @@ TEST(PushTEnv, MirrorCheckPerHorizon) {
 TEST(PushTEnv, MirrorCheckDetectsAWrongReflection) {
   // Replaying the unreflected actions in g_r must not pass the same check.
   PushTEnv e(false), g(false);
-  e.reset(3, Config::kE);
-  g.reset(3, Config::kGr);
+  e.reset(3, MirrorSide::kE);
+  g.reset(3, MirrorSide::kGr);
   PushTExpert expert;
   expert.reset(e, 3);
   const auto ro = e.obs_reflection();
@@ -185,7 +185,7 @@ TEST(PushTEnv, MirrorCheckDetectsAWrongReflection) {
   EXPECT_GT(worst, 10.0);
 }
 
-std::vector<double> run_expert_episode(const std::string& variant, uint64_t seed, Config cfg,
+std::vector<double> run_expert_episode(const std::string& variant, uint64_t seed, MirrorSide cfg,
                                        bool* success = nullptr) {
   auto env = make_env("pusht", variant);
   env->reset(seed, cfg);
@@ -206,7 +206,7 @@ std::vector<double> run_expert_episode(const std::string& variant, uint64_t seed
 }
 
 TEST(PushTEnv, DeterministicEpisodes) {
-  for (const Config cfg : {Config::kE, Config::kGr}) {
+  for (const MirrorSide cfg : {MirrorSide::kE, MirrorSide::kGr}) {
     const auto a = run_expert_episode("keypoints", 7, cfg);
     const auto b = run_expert_episode("keypoints", 7, cfg);
     ASSERT_EQ(a.size(), b.size());
@@ -217,7 +217,7 @@ TEST(PushTEnv, DeterministicEpisodes) {
 
 TEST(PushTEnv, SnapshotRestoreReproducesTheLiveWorld) {
   PushTEnv live(true);
-  live.reset(11, Config::kE);
+  live.reset(11, MirrorSide::kE);
   PushTExpert expert;
   expert.reset(live, 11);
   std::vector<std::vector<double>> actions, snaps;
@@ -254,7 +254,7 @@ TEST(PushTEnv, SnapshotRestoreReproducesTheLiveWorld) {
 
 TEST(PushTEnv, BadActions) {
   PushTEnv env(false);
-  env.reset(5, Config::kE);
+  env.reset(5, MirrorSide::kE);
   const auto start = env.snapshot();
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double inf = std::numeric_limits<double>::infinity();
@@ -283,7 +283,7 @@ TEST(PushTEnv, BadActions) {
 
 TEST(PushTEnv, StepLimitAndReward) {
   PushTEnv env(false);
-  env.reset(9, Config::kE);
+  env.reset(9, MirrorSide::kE);
   const double stay[2] = {-230, 230};
   StepResult r;
   int n = 0;
@@ -306,7 +306,7 @@ TEST(PushTEnv, StepLimitAndReward) {
 }
 
 TEST(PushTExpert, SucceedsOnAHandfulOfSeeds) {
-  for (const Config cfg : {Config::kE, Config::kGr})
+  for (const MirrorSide cfg : {MirrorSide::kE, MirrorSide::kGr})
     for (uint64_t seed = 100; seed < 105; ++seed) {
       bool ok = false;
       run_expert_episode("default", seed, cfg, &ok);
@@ -317,8 +317,8 @@ TEST(PushTExpert, SucceedsOnAHandfulOfSeeds) {
 TEST(PushTExpert, IsMirrorEquivariantAndVaried) {
   // The g_r expert from the same seed acts as the mirror of the e expert (to float rounding).
   PushTEnv e(false), g(false);
-  e.reset(21, Config::kE);
-  g.reset(21, Config::kGr);
+  e.reset(21, MirrorSide::kE);
+  g.reset(21, MirrorSide::kGr);
   PushTExpert xe, xg;
   xe.reset(e, 21);
   xg.reset(g, 21);
@@ -336,8 +336,8 @@ TEST(PushTExpert, IsMirrorEquivariantAndVaried) {
   EXPECT_LT(worst, 0.5);
   // Seeded variation: the same start with another expert seed gives another trajectory.
   PushTEnv e2(false);
-  e2.reset(21, Config::kE);
-  e.reset(21, Config::kE);
+  e2.reset(21, MirrorSide::kE);
+  e.reset(21, MirrorSide::kE);
   xe.reset(e, 21);
   xg.reset(e2, 22);
   double diff = 0;
@@ -354,7 +354,7 @@ TEST(PushTExpert, IsMirrorEquivariantAndVaried) {
 
 // Disabled by default (run with --gtest_also_run_disabled_tests): 100 seeds in e and g_r.
 TEST(PushTExpert, DISABLED_SuccessRateOverHundredSeeds) {
-  for (const Config cfg : {Config::kE, Config::kGr}) {
+  for (const MirrorSide cfg : {MirrorSide::kE, MirrorSide::kGr}) {
     int ok_count = 0;
     std::vector<int> lengths;
     const auto t0 = std::chrono::steady_clock::now();

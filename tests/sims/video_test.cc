@@ -131,7 +131,7 @@ TEST(Video, PngStripDecodesBack) {
 
 TEST(Video, PushTRenderDrawsTheState) {
   PushTEnv env(false);
-  env.reset(4, Config::kE);
+  env.reset(4, MirrorSide::kE);
   const Image im = env.render(128, 128);
   ASSERT_EQ(im.rgb.size(), 128u * 128 * 3);
   auto px = [&](double u, double v) {  // pixel at goal-centred (u, v)
