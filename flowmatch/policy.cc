@@ -40,9 +40,12 @@ std::vector<int> int_list(const nlohmann::json& j, const std::string& what) {
 }
 
 eq::SignedPerm perm_from_json(const nlohmann::json& j, const std::string& what) {
+  for (const char* key : {"perm", "sign"})
+    if (!j.is_object() || !j.contains(key))
+      throw std::invalid_argument(what + ": field '" + key + "' is missing");
   eq::SignedPerm p;
-  p.perm = int_list(j.at("perm"), what + ".perm");
-  for (int s : int_list(j.at("sign"), what + ".sign"))
+  p.perm = int_list(j["perm"], what + ".perm");
+  for (int s : int_list(j["sign"], what + ".sign"))
     p.sign.push_back(int8_t(s == 1 || s == -1 ? s : 0));  // validate() names a sign of 0
   p.validate(what);
   return p;
@@ -74,32 +77,71 @@ nlohmann::json PolicyModel::to_json() const {
 std::shared_ptr<PolicyModel> PolicyModel::from_json(const nlohmann::json& j,
                                                     const std::string& what) {
   auto m = std::make_shared<PolicyModel>();
+  // Every message names the field it is about: a missing key, a value of the wrong type, a
+  // reflection or normaliser whose size disagrees with the names.
+  // `where` names the object that holds `key`: "" for the top level, "obs_norm" inside it.
+  auto at = [&](const nlohmann::json& obj, const std::string& key,
+                const std::string& where) -> const nlohmann::json& {
+    const std::string in = where.empty() ? "" : where + ": ";
+    if (!obj.is_object()) throw std::invalid_argument(in + "expected an object");
+    const auto it = obj.find(key);
+    if (it == obj.end()) throw std::invalid_argument(in + "field '" + key + "' is missing");
+    return *it;
+  };
+  auto get = [&]<class V>(const nlohmann::json& obj, const std::string& key, V& out,
+                          const std::string& where = "") {
+    const nlohmann::json& v = at(obj, key, where);
+    try {
+      out = v.get<V>();
+    } catch (const nlohmann::json::exception&) {
+      throw std::invalid_argument((where.empty() ? "" : where + ": ") + "field '" + key +
+                                  "' has the wrong type (" + v.type_name() + ")");
+    }
+  };
+  auto norm = [&](const std::string& key) {
+    const nlohmann::json& n = at(j, key, "");
+    if (!n.is_object()) throw std::invalid_argument(key + ": expected an object");
+    std::vector<float> offset, scale;
+    get(n, "offset", offset, key);
+    get(n, "scale", scale, key);
+    try {
+      return Normalizer::from_stats(std::move(offset), std::move(scale));
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(key + ": " + e.what());
+    }
+  };
   try {
-    if (j.at("format").get<std::string>() != "symflow-run")
-      throw std::invalid_argument("format is not symflow-run");
-    m->config = train_config_from_json(j.at("train"));
+    std::string format;
+    get(j, "format", format);
+    if (format != "symflow-run")
+      throw std::invalid_argument("field 'format' is '" + format + "', not 'symflow-run'");
+    m->config = train_config_from_json(at(j, "train", ""));
     m->config.validate();
-    m->task = j.at("task").get<std::string>();
-    m->variant = j.at("variant").get<std::string>();
-    m->obs_names = j.at("obs_names").get<std::vector<std::string>>();
-    m->act_names = j.at("act_names").get<std::vector<std::string>>();
-    m->obs_reflection = perm_from_json(j.at("obs_reflection"), what + ": obs_reflection");
-    m->act_reflection = perm_from_json(j.at("act_reflection"), what + ": act_reflection");
+    get(j, "task", m->task);
+    get(j, "variant", m->variant);
+    get(j, "obs_names", m->obs_names);
+    get(j, "act_names", m->act_names);
+    m->obs_reflection = perm_from_json(at(j, "obs_reflection", ""), "obs_reflection");
+    m->act_reflection = perm_from_json(at(j, "act_reflection", ""), "act_reflection");
     // g_r is a reflection: a permutation that is not an involution is no C2 representation.
     for (const eq::SignedPerm* r : {&m->obs_reflection, &m->act_reflection})
       if (const std::string defect = r->involution_defect(); !defect.empty())
         throw std::invalid_argument(std::string(r == &m->obs_reflection ? "obs" : "act") +
                                     "_reflection is not an involution (g_r " + defect + ")");
-    m->obs_norm = Normalizer::from_stats(j.at("obs_norm").at("offset").get<std::vector<float>>(),
-                                         j.at("obs_norm").at("scale").get<std::vector<float>>());
-    m->act_norm = Normalizer::from_stats(j.at("act_norm").at("offset").get<std::vector<float>>(),
-                                         j.at("act_norm").at("scale").get<std::vector<float>>());
+    m->obs_norm = norm("obs_norm");
+    m->act_norm = norm("act_norm");
+    auto same_size = [](const char* field, int n, const char* names, int n_names) {
+      if (n != n_names)
+        throw std::invalid_argument(std::string(field) + " has " + std::to_string(n) +
+                                    " entries but " + names + " has " + std::to_string(n_names));
+    };
+    same_size("obs_reflection", m->obs_reflection.size(), "obs_names", m->obs_dim());
+    same_size("obs_norm", m->obs_norm.dim(), "obs_names", m->obs_dim());
+    same_size("act_reflection", m->act_reflection.size(), "act_names", m->act_dim());
+    same_size("act_norm", m->act_norm.dim(), "act_names", m->act_dim());
   } catch (const std::exception& e) {
     throw std::runtime_error(what + ": " + e.what());
   }
-  if (m->obs_reflection.size() != m->obs_dim() || m->obs_norm.dim() != m->obs_dim() ||
-      m->act_reflection.size() != m->act_dim() || m->act_norm.dim() != m->act_dim())
-    throw std::runtime_error(what + ": reflection or normaliser sizes differ from the names");
   m->build_field();
   return m;
 }

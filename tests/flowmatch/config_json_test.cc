@@ -3,6 +3,8 @@
 // (fuzz/config_fuzz.cc searches for more.)
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include <cmath>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -118,6 +120,33 @@ TEST(RunConfigJson, ReflectionsAreCheckedIntegersAndInvolutions) {
   j["obs_reflection"]["sign"] = {1, 1, 1};
   e = from_json_error(j);
   EXPECT_NE(e.find("obs_reflection is not an involution"), std::string::npos) << e;
+}
+
+TEST(RunConfigJson, EveryMessageNamesItsField) {
+  struct Case {
+    std::function<void(json&)> spoil;
+    std::string expect;
+  };
+  const std::vector<Case> cases = {
+      {[](json& j) { j.erase("task"); }, "run/config.json: field 'task' is missing"},
+      {[](json& j) { j["task"] = 3; }, "run/config.json: field 'task' has the wrong type (number)"},
+      {[](json& j) { j["format"] = "other"; }, "field 'format' is 'other', not 'symflow-run'"},
+      {[](json& j) { j["obs_names"] = "x"; }, "field 'obs_names' has the wrong type (string)"},
+      {[](json& j) { j["obs_reflection"].erase("sign"); },
+       "obs_reflection: field 'sign' is missing"},
+      {[](json& j) { j["act_norm"]["scale"] = {1.0}; }, "act_norm: "},
+      {[](json& j) { j["obs_norm"] = 1; }, "obs_norm: expected an object"},
+      {[](json& j) {
+         j["obs_names"].push_back("extra");
+       },
+       "obs_reflection has "},
+  };
+  for (const Case& c : cases) {
+    json j = run_config();
+    c.spoil(j);
+    const std::string e = from_json_error(j);
+    EXPECT_NE(e.find(c.expect), std::string::npos) << "expected '" << c.expect << "' in: " << e;
+  }
 }
 
 }  // namespace
