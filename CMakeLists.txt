@@ -19,6 +19,11 @@ endif()
 # -O3 for Release; never -ffast-math (it breaks NaN checks and GELU gradients).
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 add_compile_options(-Wall -Wextra)
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  # Clang reports every `#pragma omp simd` loop it leaves scalar (under the sanitizers, all of
+  # ops_attention.cc's): a missed optimisation, not a defect of the code.
+  add_compile_options(-Wno-pass-failed)
+endif()
 if(SYMFLOW_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -1,7 +1,9 @@
 // Geometry of the T: corners, coverage (Boost.Geometry polygon intersection), distances.
 // Boost.Geometry 1.74 trips -Wmaybe-uninitialized inside its rescale policy (a false positive
 // in library code); this file holds nothing but thin wrappers over it.
+#if defined(__GNUC__) && !defined(__clang__)  // a GCC warning; Clang has no such group
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #define BOOST_ALLOW_DEPRECATED_HEADERS  // Boost 1.74 notes its own deprecated includes
 #include <boost/geometry.hpp>
 #include <boost/geometry/geometries/point_xy.hpp>

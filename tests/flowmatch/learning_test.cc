@@ -275,7 +275,7 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   EXPECT_EQ(ca.size(), 4 * w0.size()) << "model., optimizer. (2 moments) and ema. per parameter";
   double moved = 0, first_moment = 0, second_moment = 0;
   for (const auto* w : w0) {
-    for (const std::string name : {"model." + w->name, "optimizer." + w->name + ".exp_avg",
+    for (const std::string& name : {"model." + w->name, "optimizer." + w->name + ".exp_avg",
                                    "optimizer." + w->name + ".exp_avg_sq", "ema." + w->name}) {
       ASSERT_TRUE(ca.contains(name) && cb.contains(name)) << name;
       const ad::Tensor<float> ta = ca.get<float>(name), tb = cb.get<float>(name);
