@@ -72,6 +72,7 @@ void MobileEnv::init() {
   tr.validate("task '" + task_ + "' task-state reflection");
   task_state_.assign(tr.size(), 0.0);
   obs_.assign(obs_dim(), 0.0);
+  qpos_keep_.assign(model_->nq, 0.0);
 }
 
 void MobileEnv::reset(uint64_t seed, MirrorSide config) {
@@ -117,7 +118,15 @@ void MobileEnv::reset(uint64_t seed, MirrorSide config) {
 }
 
 void MobileEnv::refresh() {
+  // MuJoCo 2.2's mj_kinematics normalises the free joints' quaternions in qpos in place, and
+  // normalising is not idempotent in floating point (the last bit moves). Called here after a
+  // step, it made the state a snapshot records differ from the state the next step starts from:
+  // a restored snapshot, normalised once more, replayed another episode (box_lift seed 9: the
+  // box quaternion's w 0.99885202816643714 vs ...737 after one restore, 5e-4 in the solver's
+  // warm start ten steps on). Only the step itself may change qpos.
+  std::copy(data_->qpos, data_->qpos + model_->nq, qpos_keep_.begin());
   mj_kinematics(model_.get(), data_);
+  std::copy(qpos_keep_.begin(), qpos_keep_.end(), data_->qpos);
   for (int h = 0; h < 2; ++h) {
     double p[3], r[9], rb[9];
     tcp_world(h, p, r);

@@ -132,6 +132,7 @@ class MobileEnv : public Env {
   std::vector<std::string> obs_names_, act_names_;
   eq::SignedPerm obs_refl_, act_refl_;
   std::vector<double> obs_;
+  std::vector<double> qpos_keep_;  // refresh(): qpos as it was before mj_kinematics
   std::array<int, mjNWARNING> warn_seen_{};
   mutable std::unique_ptr<MujocoRenderer> renderer_;  // created by the first render()
 };

@@ -155,6 +155,33 @@ TEST(MobileEnv, SameSeedSameEpisodeAndRestoreReplays) {
   EXPECT_EQ(c->steps(), a->steps());
 }
 
+TEST(MobileEnv, EveryStepIsAFunctionOfTheSnapshot) {
+  // Restore the snapshot taken before each step into a clone and take that step again: the
+  // state after it must be the recorded one, bit for bit. (Before refresh() kept qpos as the step
+  // left it, MuJoCo's in-place quaternion normalisation moved the box quaternion's last bit on
+  // every restore, and steps 2, 7 and 13 of this episode came out different.)
+  for (const char* task : {"box_lift", "can_in_bowl"}) {
+    auto a = make_env(task);
+    auto x = make_expert(*a);
+    a->reset(9, MirrorSide::kE);
+    x->reset(*a, 9);
+    std::vector<std::vector<double>> snaps{a->snapshot()}, acts;
+    std::vector<double> act(20);
+    for (int k = 0; k < 40; ++k) {
+      x->act(*a, act.data());
+      acts.push_back(act);
+      a->step(act.data());
+      snaps.push_back(a->snapshot());
+    }
+    auto c = a->clone();
+    for (int k = 0; k < 40; ++k) {
+      c->restore(snaps[k]);
+      c->step(acts[k].data());
+      EXPECT_EQ(c->snapshot(), snaps[k + 1]) << task << " step " << k;
+    }
+  }
+}
+
 TEST(MobileEnv, BadStatesAndActionsAreClearErrors) {
   auto env = make_env("cabinet_open");
   env->reset(1, MirrorSide::kE);
