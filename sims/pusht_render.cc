@@ -4,6 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "sims/cairo_handles.h"
 #include "sims/pusht.h"
 
 namespace symflow::sims {
@@ -26,8 +27,10 @@ Image PushTEnv::render(int width, int height) const {
   if (width <= 0 || height <= 0 || width > 8192 || height > 8192)
     throw std::invalid_argument("pusht render: image size " + std::to_string(width) + " x " +
                                 std::to_string(height) + " is out of range (1..8192)");
-  cairo_surface_t* surf = cairo_image_surface_create(CAIRO_FORMAT_RGB24, width, height);
-  cairo_t* cr = cairo_create(surf);
+  const CairoSurface surface(cairo_image_surface_create(CAIRO_FORMAT_RGB24, width, height));
+  cairo_surface_t* surf = surface.get();
+  CairoContext context(cairo_create(surf));
+  cairo_t* cr = context.get();
   cairo_scale(cr, width / (2 * kGoalCentre), height / (2 * kGoalCentre));
   const double lw = 2 * kGoalCentre / std::max(width, height);  // one image pixel, in field px
 
@@ -86,7 +89,7 @@ Image PushTEnv::render(int width, int height) const {
   cairo_set_line_width(cr, std::max(1.0, lw));
   cairo_stroke(cr);
 
-  cairo_destroy(cr);
+  context.reset();  // the drawing is done: flush it into the surface
   cairo_surface_flush(surf);
   Image img;
   img.width = width;
@@ -103,7 +106,6 @@ Image PushTEnv::render(int width, int height) const {
       out[2] = row[x] & 0xff;
     }
   }
-  cairo_surface_destroy(surf);
   return img;
 }
 

@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "common/atomic_file.h"
+#include "sims/cairo_handles.h"
 
 namespace symflow::sims {
 
@@ -156,9 +157,10 @@ void write_gif(const std::string& path, const std::vector<Image>& frames, double
 
 void write_png(const std::string& path, const Image& image) {
   check_image(image, "write_png '" + path + "'");
-  cairo_surface_t* surf = cairo_image_surface_create(CAIRO_FORMAT_RGB24, image.width, image.height);
+  const CairoSurface owner(
+      cairo_image_surface_create(CAIRO_FORMAT_RGB24, image.width, image.height));
+  cairo_surface_t* surf = owner.get();
   if (cairo_surface_status(surf) != CAIRO_STATUS_SUCCESS) {
-    cairo_surface_destroy(surf);
     throw std::runtime_error("write_png '" + path + "': cannot create a " +
                              std::to_string(image.width) + " x " + std::to_string(image.height) +
                              " surface");
@@ -175,7 +177,6 @@ void write_png(const std::string& path, const Image& image) {
   cairo_surface_mark_dirty(surf);
   AtomicFile out(path);
   const cairo_status_t st = cairo_surface_write_to_png(surf, out.tmp().c_str());
-  cairo_surface_destroy(surf);
   if (st != CAIRO_STATUS_SUCCESS)
     throw std::runtime_error("write_png: cannot write '" + out.tmp().string() +
                              "': " + cairo_status_to_string(st));
