@@ -1,5 +1,6 @@
 // The equivariant MLP velocity field of equivnet (built when equivariance/layers.h exists).
 #include <stdexcept>
+#include <string>
 
 #include "equivariance/group.h"
 #include "equivariance/layers.h"
@@ -18,7 +19,10 @@ class EMLPVelocity : public VelocityField {
                const eq::SignedPerm& chunk_rep, nn::Rng& rng)
       : clean_(c.output == "clean"),
         temb_(c.time_dim, nn::SinusoidalOptions{.scale = c.time_scale}) {
-    (void)chunk_size;
+    if (chunk_rep.size() != chunk_size)
+      throw std::invalid_argument("emlp velocity: the action chunk's reflection has " +
+                                  std::to_string(chunk_rep.size()) + " entries, the chunk " +
+                                  std::to_string(chunk_size));
     eq::GroupPtr G = eq::c2();
     eq::Representation obs = eq::signed_permutation(G, {obs_rep}, "obs_history");
     eq::Representation chunk = eq::signed_permutation(G, {chunk_rep}, "action_chunk");
