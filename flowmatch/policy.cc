@@ -99,8 +99,7 @@ std::shared_ptr<PolicyModel> PolicyModel::from_json(const nlohmann::json& j,
     }
   };
   auto norm = [&](const std::string& key) {
-    const nlohmann::json& n = at(j, key, "");
-    if (!n.is_object()) throw std::invalid_argument(key + ": expected an object");
+    const nlohmann::json& n = at(j, key, "");  // get() below refuses a non-object, naming `key`
     std::vector<float> offset, scale;
     get(n, "offset", offset, key);
     get(n, "scale", scale, key);
