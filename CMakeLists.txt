@@ -7,6 +7,10 @@ option(SYMFLOW_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SYMFLOW_BUILD_BENCH "Build the benchmarks under bench/" ON)
 option(SYMFLOW_BUILD_SIMS "Build the simulated tasks (needs MuJoCo and Box2D)" ON)
 option(SYMFLOW_BUILD_FUZZ "Build the libFuzzer targets under fuzz/ (clang; instruments everything)" OFF)
+# MPI (Open MPI from Debian) for `mpirun symflow reproduce|train` (docs/distributed.md): AUTO uses it
+# when CMake finds it, ON requires it, OFF builds the one-process program only.
+set(SYMFLOW_WITH_MPI AUTO CACHE STRING "Build the MPI sweep and data-parallel training: AUTO, ON or OFF")
+set_property(CACHE SYMFLOW_WITH_MPI PROPERTY STRINGS AUTO ON OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -65,6 +69,17 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+set(SYMFLOW_HAVE_MPI OFF)
+if(SYMFLOW_WITH_MPI STREQUAL "ON")
+  find_package(MPI 3.0 REQUIRED COMPONENTS C)
+  set(SYMFLOW_HAVE_MPI ON)
+elseif(SYMFLOW_WITH_MPI STREQUAL "AUTO")
+  find_package(MPI 3.0 COMPONENTS C)
+  set(SYMFLOW_HAVE_MPI ${MPI_C_FOUND})
+elseif(NOT SYMFLOW_WITH_MPI STREQUAL "OFF")
+  message(FATAL_ERROR "symflow: SYMFLOW_WITH_MPI='${SYMFLOW_WITH_MPI}' is not AUTO, ON or OFF")
+endif()
+message(STATUS "symflow: MPI ${SYMFLOW_HAVE_MPI} (SYMFLOW_WITH_MPI=${SYMFLOW_WITH_MPI})")
 include(SymflowHelpers)
 include(SymflowDeps)   # oneDNN, SuiteSparse/SPQR, MuJoCo, Box2D, cairo, giflib, HDF5: imported targets
 

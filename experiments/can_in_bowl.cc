@@ -7,14 +7,14 @@
 
 namespace symflow::exp {
 
-void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget) {
-  Experiment x(out_dir, budget, "can_in_bowl");
+void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget,
+                     const Sweep& sweep) {
+  Experiment x(out_dir, budget, "can_in_bowl", sweep);
   Table t = method_comparison(
       x, {{"can_in_bowl", "", fm::ConfigSet::kE, budget.demos, fm::Method::kBaseline, 0}},
       {"can_in_bowl (trained on e)"}, out_dir / "can_in_bowl",
       "Real-robot analog: can_in_bowl, trained on e (" + budget.name + " budget)");
-  std::printf("can_in_bowl (paper: baseline 1.0 / 0.0, others 1.0 / 1.0):\n%s\n",
-              t.markdown().c_str());
+  x.print("can_in_bowl (paper: baseline 1.0 / 0.0, others 1.0 / 1.0):\n" + t.markdown() + "\n");
 }
 
 }  // namespace symflow::exp

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <fstream>
 #include <stdexcept>
 
 #include "flowmatch/policy.h"
@@ -66,17 +67,34 @@ std::string CellSpec::run_name() const {
   return data_name() + "/" + fm::method_name(method) + "/seed" + std::to_string(seed);
 }
 
-Experiment::Experiment(fs::path out_dir, Budget budget, std::string name)
+Experiment::Experiment(fs::path out_dir, Budget budget, std::string name, Sweep sweep)
     : out_(std::move(out_dir)), budget_(std::move(budget)), name_(std::move(name)),
-      t0_(now_seconds()) {
+      sweep_(sweep), t0_(sweep.started >= 0 ? sweep.started : now_seconds()) {
   fs::create_directories(out_);
+  if (!reporting()) return;
   // "train" is the configuration every cell trains with, up to the cell's method and seed.
   nlohmann::json cfg = {
       {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train_config())}};
   write_file_atomic(out_ / "config.json", cfg.dump(2) + "\n");
+  // The logs list this run's cells (resumed ones included), each once per listing.
+  write_file_atomic(out_ / "metrics.jsonl", "");
+  write_file_atomic(out_ / "data.jsonl", "");
 }
 
 double Experiment::seconds() const { return now_seconds() - t0_; }
+
+void Experiment::write(const Table& t, const fs::path& stem) const {
+  if (reporting()) t.write(stem);
+}
+
+void Experiment::plot(const fs::path& stem, const FigureSpec& fig,
+                      const std::vector<Series>& series) const {
+  if (reporting()) exp::plot(stem, fig, series);
+}
+
+void Experiment::print(const std::string& text) const {
+  if (reporting()) std::fputs(text.c_str(), stdout);
+}
 
 fm::TrainConfig Experiment::train_config() const {
   fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name);
@@ -84,39 +102,108 @@ fm::TrainConfig Experiment::train_config() const {
   // noise survived into the sampled chunks and no policy succeeded on box_lift or cabinet_open
   // (0/20 in e, even after 20000 steps); with "clean" a quick baseline opens the cabinet 11/20.
   cfg.output = "clean";
+  if (sweep_.threads > 0) cfg.threads = sweep_.threads;
   return cfg;
 }
 
+// <data>.h5 and its record <data>.json (what data.jsonl lists); both written atomically, the
+// record last, so a data set without its record is collected again. Two ranks that need the
+// same data set at once both collect it (identically: episode i is seeded by i).
 std::string Experiment::dataset(const std::string& task, const std::string& variant,
                                 fm::ConfigSet configs, int demos) {
   CellSpec s{task, variant, configs, demos, fm::Method::kBaseline, 0};
   const fs::path path = out_ / "data" / (s.data_name() + ".h5");
-  if (fs::exists(path)) return path.string();
+  fs::path record_path = path;
+  record_path.replace_extension(".json");
+  if (fs::exists(path) && fs::exists(record_path)) return path.string();
   fs::create_directories(path.parent_path());
   fm::CollectOptions o;
   o.episodes = demos;
   o.seed = 0;
   o.configs = configs;
+  if (sweep_.threads > 0) o.threads = sweep_.threads;
   const double t = now_seconds();
   fm::CollectResult r = fm::collect_demos(task, variant, o, path.string());
   const double dt = now_seconds() - t;
   std::fprintf(stderr, "[%s] collected %d demos of %s (%s): expert success %.2f, %.1f s\n",
                name_.c_str(), r.episodes, task.c_str(), fm::config_set_name(configs),
                r.success_rate, dt);
-  append_jsonl(out_ / "data.jsonl", {{"dataset", s.data_name()},
-                                     {"task", task},
-                                     {"variant", variant},
-                                     {"configs", fm::config_set_name(configs)},
-                                     {"episodes", r.episodes},
-                                     {"expert_success", r.success_rate},
-                                     {"steps", r.steps},
-                                     {"seconds", dt}});
+  const nlohmann::json record = {{"dataset", s.data_name()},
+                                 {"task", task},
+                                 {"variant", variant},
+                                 {"configs", fm::config_set_name(configs)},
+                                 {"episodes", r.episodes},
+                                 {"expert_success", r.success_rate},
+                                 {"steps", r.steps},
+                                 {"seconds", dt}};
+  write_file_atomic(record_path, record.dump() + "\n");
   return path.string();
 }
 
-CellResult Experiment::run_cell(const CellSpec& spec) {
+void Experiment::log_dataset(const CellSpec& spec) {
+  const std::string name = spec.data_name();
+  if (!logged_data_.insert(name).second) return;
+  const fs::path record_path = out_ / "data" / (name + ".json");
+  std::ifstream in(record_path);
+  nlohmann::json record = nlohmann::json::parse(in, nullptr, false);
+  if (!in || record.is_discarded())
+    throw std::runtime_error(record_path.string() + ": missing or not JSON (the record of a "
+                             "collected data set)");
+  append_jsonl(out_ / "data.jsonl", record);
+}
+
+namespace {
+
+fm::EvalResult eval_from_json(const nlohmann::json& j) {
+  fm::EvalResult r;
+  r.episodes = j.at("episodes").get<int>();
+  r.successes = j.at("successes").get<int>();
+  r.success_rate = j.at("success_rate").get<double>();
+  r.std_error = j.at("std_error").get<double>();
+  r.ci_low = j.at("ci95_low").get<double>();
+  r.ci_high = j.at("ci95_high").get<double>();
+  r.mean_steps = j.at("mean_steps").get<double>();
+  r.mean_score = j.at("mean_score").get<double>();
+  r.success = j.at("success").get<std::vector<uint8_t>>();
+  r.steps = j.at("steps").get<std::vector<int>>();
+  r.score = j.at("score").get<std::vector<double>>();
+  return r;
+}
+
+CellResult result_from_cell(const CellSpec& spec, const nlohmann::json& cell) {
+  const nlohmann::json& rec = cell.at("record");
   CellResult res;
   res.spec = spec;
+  res.e = eval_from_json(rec.at("eval_e"));
+  res.gr = eval_from_json(rec.at("eval_g_r"));
+  res.train_seconds = rec.at("train_seconds").get<double>();
+  res.eval_seconds = rec.at("eval_seconds").get<double>();
+  res.final_loss = rec.at("final_loss").get<double>();
+  return res;
+}
+
+}  // namespace
+
+nlohmann::json Experiment::read_cell(const CellSpec& spec, const fs::path& cell_file) const {
+  std::ifstream in(cell_file);
+  nlohmann::json cell = nlohmann::json::parse(in, nullptr, false);
+  if (!in || cell.is_discarded() || !cell.is_object() || !cell.contains("record"))
+    throw std::runtime_error(cell_file.string() + ": not a cell file (expected JSON with a "
+                             "'record'); delete it to run the cell again");
+  // A cell of another configuration would mix two experiments in one table.
+  fm::TrainConfig cfg = train_config();
+  cfg.method = spec.method;
+  cfg.seed = spec.seed;
+  const nlohmann::json want_train = fm::to_json(cfg), want_budget = budget_.to_json();
+  for (const auto& [key, want] : {std::pair{"train", &want_train}, {"budget", &want_budget}})
+    if (!cell.contains(key) || cell[key] != *want)
+      throw std::runtime_error(cell_file.string() + ": the cell was run with a different '" +
+                               key + "' than this run has; use a new output folder (or delete "
+                               "the cell file to run it again)");
+  return cell;
+}
+
+nlohmann::json Experiment::compute_cell(const CellSpec& spec, const fs::path& cell_file) {
   const std::string data = dataset(spec.task, spec.variant, spec.demo_configs, spec.demos);
   const fs::path run_dir = out_ / "runs" / spec.run_name();
 
@@ -124,11 +211,10 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
   cfg.method = spec.method;
   cfg.seed = spec.seed;
   fm::TrainOptions topt;
-  topt.progress = ::isatty(2);
+  topt.progress = ::isatty(2) && (sweep_.comm == nullptr || sweep_.comm->size() == 1);
   double t = now_seconds();
   fm::TrainResult tr = fm::train(cfg, data, run_dir.string(), topt);
-  res.train_seconds = now_seconds() - t;
-  res.final_loss = tr.final_loss;
+  const double train_seconds = now_seconds() - t;
 
   t = now_seconds();
   // Each evaluation's record names the configuration and seed it was run with, taken from the
@@ -138,6 +224,7 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
     eo.episodes = budget_.eval_episodes;
     eo.seed = 0;  // the same evaluation episodes for every method and seed (paired comparison)
     eo.config = config;
+    if (sweep_.threads > 0) eo.threads = sweep_.threads;
     fm::EvalResult r = fm::evaluate(run_dir.string(), eo);
     record = r.to_json();
     record["config"] = sims::config_name(eo.config);
@@ -145,31 +232,16 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
     return r;
   };
   nlohmann::json eval_e, eval_gr;
-  res.e = evaluate_in(sims::MirrorSide::kE, eval_e);
-  res.gr = evaluate_in(sims::MirrorSide::kGr, eval_gr);
-  res.eval_seconds = now_seconds() - t;
+  const fm::EvalResult e = evaluate_in(sims::MirrorSide::kE, eval_e);
+  const fm::EvalResult gr = evaluate_in(sims::MirrorSide::kGr, eval_gr);
+  const double eval_seconds = now_seconds() - t;
 
-  std::fprintf(stderr, "[%s] %-40s e %.2f  g_r %.2f  (train %.1f s, eval %.1f s)\n",
-               name_.c_str(), spec.run_name().c_str(), res.e.success_rate, res.gr.success_rate,
-               res.train_seconds, res.eval_seconds);
-  append_jsonl(out_ / "metrics.jsonl", {{"experiment", name_},
-                                        {"budget", budget_.name},
-                                        {"task", spec.task},
-                                        {"variant", spec.variant},
-                                        {"demo_configs", fm::config_set_name(spec.demo_configs)},
-                                        {"demos", spec.demos},
-                                        {"method", fm::method_name(spec.method)},
-                                        {"seed", spec.seed},
-                                        {"success_e", res.e.success_rate},
-                                        {"success_g_r", res.gr.success_rate},
-                                        {"success_total", res.total()},
-                                        {"eval_e", eval_e},
-                                        {"eval_g_r", eval_gr},
-                                        {"train_steps", tr.steps},
-                                        {"final_loss", tr.final_loss},
-                                        {"val_loss", tr.val_loss},
-                                        {"train_seconds", res.train_seconds},
-                                        {"eval_seconds", res.eval_seconds}});
+  std::string who = "[" + name_ + "]";
+  if (sweep_.comm && sweep_.comm->size() > 1)
+    who = "[" + name_ + " rank " + std::to_string(sweep_.comm->rank()) + "]";
+  std::fprintf(stderr, "%s %-40s e %.2f  g_r %.2f  (train %.1f s, eval %.1f s)\n", who.c_str(),
+               spec.run_name().c_str(), e.success_rate, gr.success_rate, train_seconds,
+               eval_seconds);
 
   if (spec.seed == 0 && budget_.render_episodes > 0) {
     const fs::path prefix = out_ / "renders" / spec.run_name();
@@ -182,7 +254,108 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
                             prefix.string() + "-g_r-" + std::to_string(i));
     }
   }
-  return res;
+
+  nlohmann::json record = {{"experiment", name_},
+                           {"budget", budget_.name},
+                           {"task", spec.task},
+                           {"variant", spec.variant},
+                           {"demo_configs", fm::config_set_name(spec.demo_configs)},
+                           {"demos", spec.demos},
+                           {"method", fm::method_name(spec.method)},
+                           {"seed", spec.seed},
+                           {"success_e", e.success_rate},
+                           {"success_g_r", gr.success_rate},
+                           {"success_total", 0.5 * (e.success_rate + gr.success_rate)},
+                           {"eval_e", eval_e},
+                           {"eval_g_r", eval_gr},
+                           {"train_steps", tr.steps},
+                           {"final_loss", tr.final_loss},
+                           {"val_loss", tr.val_loss},
+                           {"train_seconds", train_seconds},
+                           {"eval_seconds", eval_seconds}};
+  nlohmann::json cell = {{"cell", spec.run_name()},
+                         {"budget", budget_.to_json()},
+                         {"train", fm::to_json(cfg)},
+                         {"record", record}};
+  // The cell file last: it is what says "done" to a resumed run.
+  write_file_atomic(cell_file, cell.dump(1) + "\n");
+  return cell;
+}
+
+CellResult Experiment::run_cell(const CellSpec& spec) {
+  const std::string name = spec.run_name();
+  const int ranks = sweep_.comm ? sweep_.comm->size() : 1;
+  auto [it, first] = owner_.try_emplace(name, int(owner_.size()) % ranks);
+  (void)first;
+  CellResult placeholder;
+  placeholder.spec = spec;
+  if (sweep_.pass == Pass::kWork && it->second != sweep_.comm->rank()) return placeholder;
+
+  const fs::path cell_file = out_ / "cells" / (name + ".json");
+  fs::path error_file = cell_file;
+  error_file.replace_extension(".error");
+  nlohmann::json cell;
+  if (fs::exists(cell_file)) {
+    cell = read_cell(spec, cell_file);
+    if (sweep_.stats && sweep_.pass != Pass::kReport) ++sweep_.stats->cells_resumed;
+  } else if (sweep_.pass == Pass::kReport) {
+    throw std::logic_error(cell_file.string() + ": missing after the work pass");
+  } else {
+    try {
+      cell = compute_cell(spec, cell_file);
+      std::error_code ec;
+      fs::remove(error_file, ec);
+    } catch (const std::exception& e) {
+      if (sweep_.pass != Pass::kWork) throw;
+      // The other ranks go on; run_experiment() reports the cell after the work pass.
+      const std::string what = name + ": " + e.what();
+      std::fprintf(stderr, "[%s rank %d] cell %s failed: %s\n", name_.c_str(),
+                   sweep_.comm->rank(), name.c_str(), e.what());
+      write_file_atomic(error_file, what + "\n");
+      if (sweep_.stats) sweep_.stats->failed.push_back(what);
+      return placeholder;
+    }
+    if (sweep_.stats) ++sweep_.stats->cells_run;
+  }
+  if (reporting()) {
+    log_dataset(spec);
+    append_jsonl(out_ / "metrics.jsonl", cell.at("record"));
+  }
+  return result_from_cell(spec, cell);
+}
+
+void run_experiment(dist::Comm& comm, int threads,
+                    const std::function<void(const Sweep&)>& experiment) {
+  SweepStats stats;
+  const double t0 = now_seconds();
+  if (comm.size() == 1) {
+    experiment(Sweep{nullptr, Pass::kAll, threads, &stats, t0});
+    if (stats.cells_resumed > 0)
+      std::fprintf(stderr, "resumed %d cells from an earlier run, ran %d\n", stats.cells_resumed,
+                   stats.cells_run);
+    return;
+  }
+  experiment(Sweep{&comm, Pass::kWork, threads, &stats, t0});
+  // Every rank learns how many cells failed, and each names its own.
+  double sums[3] = {double(stats.cells_run), double(stats.cells_resumed),
+                    double(stats.failed.size())};
+  comm.allreduce_sum(sums, 3);
+  if (sums[2] > 0) {
+    std::string msg = std::to_string(int(sums[2])) +
+                      " cell(s) failed; the cells that succeeded are kept, and running the same "
+                      "command again resumes from them (each failure is in cells/<cell>.error)";
+    if (!stats.failed.empty()) msg += ". Failed on this rank:";
+    for (const auto& f : stats.failed) msg += "\n  " + f;
+    throw dist::CollectiveError(msg);
+  }
+  comm.barrier();  // every cell file is written
+  if (comm.is_root()) {
+    std::fprintf(stderr, "sweep over %d ranks: ran %.0f cells, resumed %.0f\n", comm.size(),
+                 sums[0], sums[1]);
+    SweepStats report_stats;
+    experiment(Sweep{&comm, Pass::kReport, threads, &report_stats, t0});
+  }
+  comm.barrier();
 }
 
 Aggregate aggregate(const std::vector<CellResult>& cells) {

@@ -11,11 +11,15 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
+#include <map>
+#include <set>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "common/dist.h"
 #include "experiments/report.h"
 #include "flowmatch/collect.h"
 #include "flowmatch/config.h"
@@ -35,6 +39,31 @@ struct Budget {
 
   static Budget named(const std::string& name);  // throws on an unknown name
   nlohmann::json to_json() const;
+};
+
+// How the cells of an experiment are shared over the ranks of a group (run_experiment()).
+//  - kAll: this process runs every cell and writes every output (a serial run).
+//  - kWork: every rank runs the cells it owns (the k-th distinct cell of the experiment belongs
+//    to rank k mod N) and writes their cell files; tables, figures and logs are not written.
+//  - kReport: rank 0 alone reads every cell file and writes the tables, figures, metrics.jsonl
+//    and data.jsonl, in the order the experiment lists its cells.
+// The result of a cell depends on its identity only (task, variant, data, method, seed), so a
+// serial run and a run over N ranks write the same files, timings apart.
+enum class Pass { kAll, kWork, kReport };
+
+// What a sweep did (read by run_experiment()).
+struct SweepStats {
+  int cells_run = 0;      // trained and evaluated now
+  int cells_resumed = 0;  // read from a cell file of an earlier, interrupted run
+  std::vector<std::string> failed;  // "<run name>: <error>"
+};
+
+struct Sweep {
+  dist::Comm* comm = nullptr;  // null: this process alone
+  Pass pass = Pass::kAll;
+  int threads = 0;             // training and evaluation threads per process (0: the preset's)
+  SweepStats* stats = nullptr;
+  double started = -1;  // steady-clock seconds at the start of the sweep (-1: at construction)
 };
 
 struct CellSpec {
@@ -60,8 +89,9 @@ struct CellResult {
 
 class Experiment {
  public:
-  // Creates `out_dir` and writes <out_dir>/config.json (the budget and the experiment's name).
-  Experiment(std::filesystem::path out_dir, Budget budget, std::string name);
+  // Creates `out_dir` and (unless a work pass) writes <out_dir>/config.json (the budget and the
+  // experiment's name) and starts metrics.jsonl and data.jsonl afresh.
+  Experiment(std::filesystem::path out_dir, Budget budget, std::string name, Sweep sweep = {});
 
   const Budget& budget() const { return budget_; }
   const std::filesystem::path& out_dir() const { return out_; }
@@ -72,9 +102,21 @@ class Experiment {
                       int demos);
 
   // Trains the cell's policy with the budget's TrainConfig preset, evaluates it in e and in g_r
-  // (budget().eval_episodes each, evaluation seeds disjoint from the demonstrations), appends
-  // one record to <out_dir>/metrics.jsonl and, for seed 0, renders rollouts of the policy.
+  // (budget().eval_episodes each, evaluation seeds disjoint from the demonstrations), writes
+  // the cell file <out_dir>/cells/<run name>.json, appends its record to
+  // <out_dir>/metrics.jsonl and, for seed 0, renders rollouts of the policy. A cell whose file
+  // exists (an interrupted run started again) is read back instead of run; a file made with
+  // another budget or TrainConfig is an error. In a work pass a cell of another rank returns a
+  // placeholder (zeros), and a failing cell writes cells/<run name>.error and returns one too.
   CellResult run_cell(const CellSpec& spec);
+
+  // Whether outputs are written (not a work pass): the experiment's tables, figures, printout.
+  bool reporting() const { return sweep_.pass != Pass::kWork; }
+  // Table::write and plot() into <stem>.*, and a printout on stdout, when reporting().
+  void write(const Table& t, const std::filesystem::path& stem) const;
+  void plot(const std::filesystem::path& stem, const FigureSpec& fig,
+            const std::vector<Series>& series) const;
+  void print(const std::string& text) const;
 
   // The TrainConfig every cell starts from: the budget's preset with the experiments' choices
   // applied (the clean-chunk output, see run_cell); written to config.json as "train".
@@ -84,11 +126,26 @@ class Experiment {
   double seconds() const;
 
  private:
+  nlohmann::json compute_cell(const CellSpec& spec, const std::filesystem::path& cell_file);
+  nlohmann::json read_cell(const CellSpec& spec, const std::filesystem::path& cell_file) const;
+  void log_dataset(const CellSpec& spec);
+
   std::filesystem::path out_;
   Budget budget_;
   std::string name_;
+  Sweep sweep_;
   double t0_;
+  std::map<std::string, int> owner_;     // run name -> rank, in the order cells are listed
+  std::set<std::string> logged_data_;    // data sets already in data.jsonl
 };
+
+// Runs `experiment` (which constructs its Experiment with the Sweep it is given) over the ranks
+// of `comm`: a work pass on every rank, then the report pass on rank 0 (with one rank: a single
+// kAll pass). If any cell failed, every rank throws dist::CollectiveError listing the failed
+// cells after the work pass; the cells that succeeded keep their files, and running the same
+// command again resumes from them. `threads`: per process (0: the preset's).
+void run_experiment(dist::Comm& comm, int threads,
+                    const std::function<void(const Sweep&)>& experiment);
 
 // Mean ± spread over seeds of the cells of one (task, variant, configs, demos, method).
 struct Aggregate {
@@ -104,11 +161,14 @@ bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, 
                            const std::string& prefix, int size = 192, int max_frames = 60);
 
 // The experiments of the paper; each writes its tables, figures and renders under `out_dir`.
-void run_table1(const std::filesystem::path& out_dir, const Budget& budget);
-void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget);
-void run_spatial(const std::filesystem::path& out_dir, const Budget& budget);
-void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget);
-void run_pusht(const std::filesystem::path& out_dir, const Budget& budget);
+// `sweep`: how the cells are shared over ranks (run_experiment()); the default runs them all here.
+void run_table1(const std::filesystem::path& out_dir, const Budget& budget, const Sweep& sweep = {});
+void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget,
+                           const Sweep& sweep = {});
+void run_spatial(const std::filesystem::path& out_dir, const Budget& budget, const Sweep& sweep = {});
+void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget,
+                     const Sweep& sweep = {});
+void run_pusht(const std::filesystem::path& out_dir, const Budget& budget, const Sweep& sweep = {});
 
 }  // namespace symflow::exp
 

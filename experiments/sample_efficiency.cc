@@ -7,14 +7,15 @@
 
 namespace symflow::exp {
 
-void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget) {
-  Experiment x(out_dir, budget, "sample_efficiency");
+void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget,
+                           const Sweep& sweep) {
+  Experiment x(out_dir, budget, "sample_efficiency", sweep);
   for (const std::string task : {"reach", "box_lift", "cabinet_open", "can_in_bowl"}) {
     Table t = demo_sweep(x, task, "", fm::ConfigSet::kBoth, budget.demo_counts,
                          out_dir / ("sample_efficiency_" + task),
                          "Sample efficiency, " + task + " (demonstrations from e and g_r, " +
                              budget.name + " budget)");
-    std::printf("Sample efficiency, %s:\n%s\n", task.c_str(), t.markdown().c_str());
+    x.print("Sample efficiency, " + task + ":\n" + t.markdown() + "\n");
   }
 }
 

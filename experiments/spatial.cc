@@ -7,8 +7,9 @@
 
 namespace symflow::exp {
 
-void run_spatial(const std::filesystem::path& out_dir, const Budget& budget) {
-  Experiment x(out_dir, budget, "spatial");
+void run_spatial(const std::filesystem::path& out_dir, const Budget& budget,
+                 const Sweep& sweep) {
+  Experiment x(out_dir, budget, "spatial", sweep);
   for (const std::string task : {"reach", "cabinet_open"}) {
     std::vector<CellSpec> data;
     for (const std::string v : {"narrow", "wide"})
@@ -16,7 +17,7 @@ void run_spatial(const std::filesystem::path& out_dir, const Budget& budget) {
     Table t = method_comparison(x, data, {"narrow", "wide"}, out_dir / ("spatial_" + task),
                                 "Spatial generalization, " + task + " (" + budget.name +
                                     " budget)");
-    std::printf("Spatial generalization, %s:\n%s\n", task.c_str(), t.markdown().c_str());
+    x.print("Spatial generalization, " + task + ":\n" + t.markdown() + "\n");
   }
 }
 

@@ -34,7 +34,7 @@ Table demo_sweep(Experiment& x, const std::string& task, const std::string& vari
     }
     t.rows.push_back(row);
   }
-  t.write(stem);
+  x.write(t, stem);
   FigureSpec fig;
   fig.title = title;
   fig.xlabel = "demonstrations";
@@ -42,7 +42,7 @@ Table demo_sweep(Experiment& x, const std::string& task, const std::string& vari
   fig.logx = counts.size() > 2;
   std::vector<Series> ss;
   for (const auto& m : b.methods) ss.push_back(series[m]);
-  plot(stem, fig, ss);
+  x.plot(stem, fig, ss);
   return t;
 }
 
@@ -97,8 +97,8 @@ Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
     cat += 2;
     t.rows.push_back(row);
   }
-  t.write(stem);
-  plot(stem, fig, series);
+  x.write(t, stem);
+  x.plot(stem, fig, series);
   return t;
 }
 

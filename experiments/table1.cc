@@ -32,8 +32,9 @@ std::string fmt3(const double v[3]) {
 
 }  // namespace
 
-void run_table1(const std::filesystem::path& out_dir, const Budget& budget) {
-  Experiment x(out_dir, budget, "table1");
+void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
+                const Sweep& sweep) {
+  Experiment x(out_dir, budget, "table1", sweep);
   const std::vector<std::string> tasks = {"box_lift", "cabinet_open"};
   std::map<std::pair<std::string, std::string>, Aggregate> agg;  // (task, method)
   for (const auto& task : tasks) {
@@ -66,7 +67,7 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget) {
     row.resize(t.header.size());
     t.rows.push_back(row);
   }
-  t.write(out_dir / "table1");
+  x.write(t, out_dir / "table1");
 
   FigureSpec fig;
   fig.title = "Zero-shot mirror transfer (" + budget.name + " budget, " +
@@ -89,9 +90,11 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget) {
     }
     series.push_back(s);
   }
-  plot(out_dir / "table1", fig, series);
-  std::printf("Table I (%s budget, %.0f s):\n%s", budget.name.c_str(), x.seconds(),
-              t.markdown().c_str());
+  x.plot(out_dir / "table1", fig, series);
+  char head[96];
+  std::snprintf(head, sizeof head, "Table I (%s budget, %.0f s):\n", budget.name.c_str(),
+                x.seconds());
+  x.print(head + t.markdown());
 }
 
 }  // namespace symflow::exp

@@ -99,8 +99,18 @@ H5Handle vlen_string_type() {
 
 // ---- writing ----------------------------------------------------------------------------------
 
+// Object creation properties without the creation and modification times HDF5 stores by
+// default, so that the same demonstrations give the same bytes (a sweep over ranks compares
+// files).
+H5Handle untimed(hid_t plist_class) {
+  H5Handle p(H5Pcreate(plist_class), H5Pclose);
+  H5Pset_obj_track_times(p.get(), 0);
+  return p;
+}
+
 struct Writer {
   std::string file;
+  H5Handle dcpl = untimed(H5P_DATASET_CREATE), gcpl = untimed(H5P_GROUP_CREATE);
 
   void attr_strings(hid_t loc, const char* name, const std::vector<std::string>& v, bool scalar) {
     H5Handle type = vlen_string_type();
@@ -130,7 +140,7 @@ struct Writer {
     hsize_t dims[2] = {hsize_t(rows), hsize_t(cols)};
     H5Handle space(H5Screate_simple(2, dims, nullptr), H5Sclose);
     H5Handle d = check(
-        H5Dcreate2(loc, name, H5T_IEEE_F32LE, space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+        H5Dcreate2(loc, name, H5T_IEEE_F32LE, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
         H5Dclose, file, name, "cannot create dataset");
     if (H5Dwrite(d.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
       fail(file, name, "cannot write dataset");
@@ -371,7 +381,7 @@ void write_dataset(const DemoDataset& ds, const std::string& path) {
     w.signed_perm(root, "obs", ds.obs_reflection);
     w.signed_perm(root, "act", ds.act_reflection);
 
-    H5Handle data = check(H5Gcreate2(root, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+    H5Handle data = check(H5Gcreate2(root, "data", H5P_DEFAULT, w.gcpl.get(), H5P_DEFAULT), H5Gclose,
                           path, "/data", "cannot create group");
     w.attr_array<int64_t>(data.get(), "num_demos", H5T_STD_I64LE, H5T_NATIVE_INT64,
                           {int64_t(ds.episodes.size())}, true);
@@ -381,7 +391,7 @@ void write_dataset(const DemoDataset& ds, const std::string& path) {
       const Episode& e = ds.episodes[i];
       std::string name = "demo_" + std::to_string(i);
       H5Handle g =
-          check(H5Gcreate2(data.get(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+          check(H5Gcreate2(data.get(), name.c_str(), H5P_DEFAULT, w.gcpl.get(), H5P_DEFAULT),
                 H5Gclose, path, "/data/" + name, "cannot create group");
       w.matrix(g.get(), "obs", e.obs, e.length, ds.obs_dim());
       w.matrix(g.get(), "actions", e.actions, e.length, ds.act_dim());

@@ -53,9 +53,14 @@ struct Trainer::Batch {
   std::vector<float> obs, a1, a0, k, ak, target, obs_g, ak_g;
 };
 
-Trainer::Trainer(const TrainConfig& config, const DemoDataset& demos)
-    : cfg_(config), batch_(std::make_unique<Batch>()) {
+Trainer::Trainer(const TrainConfig& config, const DemoDataset& demos, dist::Comm& comm)
+    : cfg_(config), comm_(&comm), batch_(std::make_unique<Batch>()) {
   cfg_.validate();
+  if (cfg_.batch_size % comm.size() != 0)
+    throw std::invalid_argument("train: " + std::to_string(comm.size()) +
+                                " data-parallel ranks do not divide TrainConfig.batch_size " +
+                                std::to_string(cfg_.batch_size) +
+                                " (each rank takes an equal share of every batch)");
   demos.validate("training demonstrations");
   // Episodes to learn from.
   data_.task = demos.task;
@@ -123,16 +128,20 @@ Trainer::~Trainer() = default;
 double Trainer::lr() const { return schedule_->lr(step_); }
 
 void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSampler& windows,
-                         bool allow_symaug, Batch& b) {
+                         bool allow_symaug, Batch& b, int lo, int hi) {
   const PolicyModel& m = *model_;
   const int O = m.obs_size(), C = m.chunk_size();
-  b.B = B;
-  b.obs.resize(size_t(B) * O);
-  b.a1.resize(size_t(B) * C);
-  b.a0.resize(size_t(B) * C);
-  b.k.resize(B);
-  b.ak.resize(size_t(B) * C);
-  b.target.resize(size_t(B) * C);
+  if (hi < 0) hi = B;
+  const int R = hi - lo;  // rows kept
+  b.B = R;
+  b.obs.resize(size_t(R) * O);
+  b.a1.resize(size_t(R) * C);
+  b.a0.resize(size_t(R) * C);
+  b.k.resize(R);
+  b.ak.resize(size_t(R) * C);
+  b.target.resize(size_t(R) * C);
+  // A row outside [lo, hi) is drawn into these and dropped.
+  std::vector<float> spare_obs(O), spare_a(C), spare_a0(C), spare_ak(C), spare_target(C);
   nn::Rng rng(mix_seed(cfg_.seed, stream, uint64_t(index)));
   const bool symaug = allow_symaug && cfg_.method == Method::kSymAug;
   const bool offline = cfg_.symaug_mode == "offline";
@@ -140,8 +149,13 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
   const eq::SignedPerm obs_rep = m.obs_rep(), chunk_rep = m.chunk_rep();
   std::vector<float> tmp(std::max(O, C));
   for (int i = 0; i < B; ++i) {
-    float* o = &b.obs[size_t(i) * O];
-    float* a = &b.a1[size_t(i) * C];
+    const bool keep = i >= lo && i < hi;
+    const size_t r = keep ? size_t(i - lo) : 0;
+    float* o = keep ? &b.obs[r * O] : spare_obs.data();
+    float* a = keep ? &b.a1[r * C] : spare_a.data();
+    float* a0_row = keep ? &b.a0[r * C] : spare_a0.data();
+    float* ak_row = keep ? &b.ak[r * C] : spare_ak.data();
+    float* target_row = keep ? &b.target[r * C] : spare_target.data();
     bool flip = false;
     if (symaug && offline) {
       // The doubled data set: windows n..2n-1 are the reflected copies.
@@ -166,18 +180,18 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
     } else {
       k = float(nn::uniform01(rng));
     }
-    b.k[i] = k;
+    if (keep) b.k[r] = k;
     for (int c = 0; c < C; ++c) {
       const float a0 = float(nn::standard_normal(rng));
-      b.a0[size_t(i) * C + c] = a0;
-      b.ak[size_t(i) * C + c] = (1.0f - k) * a0 + k * a[c];
-      b.target[size_t(i) * C + c] = a[c] - a0;
+      a0_row[c] = a0;
+      ak_row[c] = (1.0f - k) * a0 + k * a[c];
+      target_row[c] = a[c] - a0;
     }
   }
   if (cfg_.method == Method::kEquivReg) {
     b.obs_g.resize(b.obs.size());
     b.ak_g.resize(b.ak.size());
-    for (int i = 0; i < B; ++i) {
+    for (int i = 0; i < R; ++i) {
       obs_rep.apply(&b.obs[size_t(i) * O], &b.obs_g[size_t(i) * O]);
       chunk_rep.apply(&b.ak[size_t(i) * C], &b.ak_g[size_t(i) * C]);
     }
@@ -218,20 +232,60 @@ double Trainer::record_loss(const Batch& b, bool with_reg) {
   return tape_.item(loss);
 }
 
+void Trainer::reduce_over_ranks(double rows_fraction) {
+  // The local loss is the mean over this rank's rows: scaled by rows / B and summed over the
+  // ranks, loss and gradients are those of the mean over the global batch.
+  size_t n = 0;
+  for (const ad::Param<float>* p : params_) n += size_t(p->grad.numel());
+  flat_.resize(n + 2);
+  const float f = float(rows_fraction);
+  size_t off = 0;
+  for (const ad::Param<float>* p : params_) {
+    const float* g = p->grad.data();
+    for (int64_t i = 0; i < p->grad.numel(); ++i) flat_[off + size_t(i)] = g[i] * f;
+    off += size_t(p->grad.numel());
+  }
+  flat_[n] = float(last_fm_ * rows_fraction);
+  flat_[n + 1] = float(last_eq_ * rows_fraction);
+  comm_->allreduce_sum(flat_.data(), int64_t(flat_.size()));
+  off = 0;
+  for (ad::Param<float>* p : params_) {
+    std::copy(flat_.begin() + ptrdiff_t(off), flat_.begin() + ptrdiff_t(off + p->grad.numel()),
+              p->grad.data());
+    off += size_t(p->grad.numel());
+  }
+  last_fm_ = flat_[n];
+  last_eq_ = flat_[n + 1];
+}
+
 double Trainer::step() {
   const int64_t s = step_;
-  make_batch(kTrainStream, s, cfg_.batch_size, *train_windows_, true, *batch_);
+  const int ranks = comm_->size();
+  const bool with_reg = cfg_.method == Method::kEquivReg;
   opt_->zero_grad();
   tape_.clear();
   tape_.set_grad_enabled(true);
-  const double loss = record_loss(*batch_, cfg_.method == Method::kEquivReg);
+  double loss;
+  if (ranks == 1) {
+    make_batch(kTrainStream, s, cfg_.batch_size, *train_windows_, true, *batch_);
+    loss = record_loss(*batch_, with_reg);
+  } else {
+    const int per = cfg_.batch_size / ranks, lo = comm_->rank() * per;
+    make_batch(kTrainStream, s, cfg_.batch_size, *train_windows_, true, *batch_, lo, lo + per);
+    record_loss(*batch_, with_reg);
+    // A non-finite local loss makes the summed loss non-finite on every rank, so every rank
+    // stops below together (one rank throwing alone would leave the others in the allreduce).
+    tape_.backward(loss_var_);
+    reduce_over_ranks(double(per) / double(cfg_.batch_size));
+    loss = with_reg ? last_fm_ + cfg_.equivreg_lambda * last_eq_ : last_fm_;
+  }
   if (!std::isfinite(loss)) {
     std::ostringstream os;
     os << "training diverged: the loss is " << loss << " at step " << s
        << " (try a lower lr or stronger gradient clipping)";
     throw std::runtime_error(os.str());
   }
-  tape_.backward(loss_var_);
+  if (ranks == 1) tape_.backward(loss_var_);
   try {
     last_gn_ =
         cfg_.grad_clip > 0 ? nn::clip_grad_norm(params_, cfg_.grad_clip) : nn::grad_norm(params_);
@@ -270,7 +324,25 @@ double Trainer::validation_loss() {
   return sum / batches;
 }
 
+uint64_t Trainer::parameter_hash() const {
+  uint64_t h = 0xcbf29ce484222325ull;  // FNV-1a over the parameters' bytes, in order
+  for (const ad::Param<float>* p : params_) {
+    const auto* bytes = reinterpret_cast<const unsigned char*>(p->value.data());
+    for (size_t i = 0; i < size_t(p->value.numel()) * sizeof(float); ++i)
+      h = (h ^ bytes[i]) * 0x100000001b3ull;
+  }
+  return h;
+}
+
 void Trainer::save(const std::string& run_dir) {
+  if (comm_->size() > 1) {
+    if (!dist::same_on_all_ranks(*comm_, int64_t(parameter_hash())))
+      throw std::runtime_error("data-parallel training: the " + std::to_string(comm_->size()) +
+                               " ranks hold different parameters at step " +
+                               std::to_string(step_) +
+                               " (the allreduce did not give every rank the same sum)");
+    if (!comm_->is_root()) return;
+  }
   fs::create_directories(run_dir);
   nlohmann::json j = model_->to_json();
   write_file_atomic((fs::path(run_dir) / "config.json").string(), j.dump(2) + "\n");
@@ -344,12 +416,18 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
     ~RestoreThreads() { omp_set_num_threads(n); }
   } restore{saved_threads};
 
-  Trainer trainer(config, demos);
-  fs::create_directories(run_dir);
+  dist::Comm& comm = options.comm ? *options.comm : dist::serial();
+  const bool root = comm.is_root();
+  Trainer trainer(config, demos, comm);
+  if (root) fs::create_directories(run_dir);
   const std::string ckpt = (fs::path(run_dir) / "checkpoint.safetensors").string();
   const std::string metrics_path = (fs::path(run_dir) / "metrics.jsonl").string();
-  if (options.resume && fs::exists(ckpt)) {
-    trainer.load(run_dir);
+  // Every rank decides from the same file (rank 0 writes nothing before the first step).
+  const bool resume = options.resume && fs::exists(ckpt);
+  if (resume) trainer.load(run_dir);
+  if (!root) {
+    // Rank 0 keeps the run folder; the others only compute their share of every step.
+  } else if (resume) {
     // Drop metric records past the checkpoint (they will be written again).
     std::ifstream in(metrics_path);
     std::string line, kept;
@@ -364,11 +442,13 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
   } else {
     write_file_atomic(metrics_path, "");
   }
-  std::ofstream metrics(metrics_path, std::ios::app);
+  std::ofstream metrics;
+  if (root) metrics.open(metrics_path, std::ios::app);
 
   const int64_t end =
       options.stop_after >= 0 ? std::min(options.stop_after, config.steps) : config.steps;
-  const bool tty = options.progress && isatty(fileno(stderr));
+  const bool progress = options.progress && root;
+  const bool tty = progress && isatty(fileno(stderr));
   const int64_t start = trainer.steps_done();
   double period_loss = 0, last_period_loss = 0;
   int64_t period_n = 0;
@@ -398,8 +478,9 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
                             {"lr", trainer.lr()},
                             {"steps_per_s", sps}};
       if (val > -2) rec["val_loss"] = val;
-      metrics << rec.dump() << "\n" << std::flush;
-      if (options.progress && !tty) {
+      if (comm.size() > 1) rec["ranks"] = comm.size();
+      if (root) metrics << rec.dump() << "\n" << std::flush;
+      if (progress && !tty) {
         std::fprintf(stderr, "step %lld/%lld loss %.5f%s lr %.2e %.1f steps/s eta %s\n",
                      static_cast<long long>(s), static_cast<long long>(config.steps),
                      last_period_loss, val > -2 ? (" val " + std::to_string(val)).c_str() : "",

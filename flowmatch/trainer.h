@@ -6,6 +6,14 @@
 // resumed from the checkpoint of step s continues exactly as the uninterrupted run would
 // (same thread count). A NaN or Inf loss stops training with an error naming the step.
 //
+// Data-parallel (TrainOptions::comm, e.g. `mpirun -np N symflow train`): every rank draws the same
+// global batch of step s, keeps rows [r B/N, (r+1) B/N) of it, and the gradients of the global
+// mean loss are summed over the ranks with one allreduce per step over a flat buffer (the loss
+// parts ride along at its end). Every rank then takes the same optimiser step; rank 0 writes the
+// run folder. The result depends on the global batch and the rank count only; with one rank it
+// is the serial trainer, bit for bit (no reduction is made). N must divide batch_size; a
+// checkpoint resumes under any such N.
+//
 // Example (what `symflow train` does):
 //   fm::DemoDataset demos = fm::load_dataset("box_lift_e.h5");
 //   fm::TrainConfig cfg = fm::TrainConfig::preset("quick");
@@ -19,6 +27,7 @@
 #include <vector>
 
 #include "autodiff/tape.h"
+#include "common/dist.h"
 #include "flowmatch/config.h"
 #include "flowmatch/dataset.h"
 #include "flowmatch/policy.h"
@@ -31,6 +40,9 @@ struct TrainOptions {
   bool resume = true;       // continue from <run_dir>/checkpoint.safetensors when it exists
   int64_t stop_after = -1;  // stop (and checkpoint) once this many steps are done; -1 = all
   bool progress = true;     // progress bar on a terminal, plain log lines otherwise (stderr)
+  // The ranks that share each batch (data-parallel); null = this process alone. Only rank 0
+  // writes the run folder and prints progress.
+  dist::Comm* comm = nullptr;
 };
 
 struct TrainResult {
@@ -53,7 +65,9 @@ TrainResult train(const TrainConfig& config, const std::string& dataset_path,
 // The training state, step by step (train() drives it; benchmarks and tests use it directly).
 class Trainer {
  public:
-  Trainer(const TrainConfig& config, const DemoDataset& demos);
+  // `comm`: the ranks that share each batch (see the top of this file); it must outlive the
+  // trainer. Throws if its size does not divide config.batch_size.
+  Trainer(const TrainConfig& config, const DemoDataset& demos, dist::Comm& comm = dist::serial());
   ~Trainer();
 
   // One optimisation step with the batch of step number step(); returns its loss.
@@ -68,8 +82,11 @@ class Trainer {
   // (-1 if there are none).
   double validation_loss();
 
-  // Writes config.json and checkpoint.safetensors into run_dir (each atomically).
+  // Writes config.json and checkpoint.safetensors into run_dir (each atomically); with several
+  // ranks only rank 0 writes, after checking that every rank holds the same parameters.
   void save(const std::string& run_dir);
+  // A 64-bit hash of the parameter bits (every rank of a data-parallel run must agree on it).
+  uint64_t parameter_hash() const;
   // Restores the state saved by save() into this trainer (same config and data required).
   void load(const std::string& run_dir);
 
@@ -80,11 +97,16 @@ class Trainer {
 
  private:
   struct Batch;
+  // Rows [lo, hi) of the batch (index, B): every row's random draws are made, so the rows kept
+  // are those of the whole batch whatever the range (hi = -1: all of it).
   void make_batch(uint64_t stream, int64_t index, int B, const WindowSampler& windows,
-                  bool allow_symaug, Batch& out);
+                  bool allow_symaug, Batch& out, int lo = 0, int hi = -1);
+  // Sums the gradients and loss parts over the ranks (data-parallel steps only).
+  void reduce_over_ranks(double rows_fraction);
   double record_loss(const Batch& b, bool with_reg);
 
   TrainConfig cfg_;
+  dist::Comm* comm_;
   std::shared_ptr<PolicyModel> model_;
   DemoDataset data_;  // normalised copy of the training demonstrations
   std::unique_ptr<WindowSampler> train_windows_, val_windows_;
@@ -95,6 +117,7 @@ class Trainer {
   std::unique_ptr<Batch> batch_;
   ad::Tape<float> tape_;
   ad::Var<float> loss_var_;  // the loss recorded by the last record_loss()
+  std::vector<float> flat_;  // gradients and loss parts of a data-parallel step
   int64_t step_ = 0;
   double last_fm_ = 0, last_eq_ = 0, last_gn_ = 0;
 };

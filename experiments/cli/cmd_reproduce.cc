@@ -18,6 +18,7 @@ struct ReproduceArgs {
   std::string methods;  // comma-separated subset of the four methods (default: all)
   int seeds = 0;        // override the budget's number of training seeds (0: keep)
   int episodes = 0;     // override the budget's evaluation rollouts per configuration (0: keep)
+  int threads = 0;      // per process (0: the preset's; under MPI the cores shared by the ranks)
 };
 
 void run_reproduce(const ReproduceArgs& a) {
@@ -41,14 +42,24 @@ void run_reproduce(const ReproduceArgs& a) {
   const std::filesystem::path out =
       a.out.empty() ? std::filesystem::path("results") / (a.which + "-" + a.budget)
                     : std::filesystem::path(a.out);
+  if (a.threads < 0) throw std::invalid_argument("reproduce: --threads must be positive");
   const bool all = a.which == "all";
   auto sub = [&](const char* name) { return all ? out / name : out; };
-  if (all || a.which == "table1") exp::run_table1(sub("table1"), b);
-  if (all || a.which == "sample-efficiency") exp::run_sample_efficiency(sub("sample-efficiency"), b);
-  if (all || a.which == "spatial") exp::run_spatial(sub("spatial"), b);
-  if (all || a.which == "can-in-bowl") exp::run_can_in_bowl(sub("can-in-bowl"), b);
-  if (all || a.which == "pusht") exp::run_pusht(sub("pusht"), b);
-  std::printf("results in %s\n", out.string().c_str());
+  // The cells of each experiment are shared over the ranks (one rank: run here).
+  dist::Comm& w = world();
+  const int threads = a.threads > 0 ? a.threads : default_threads(0);
+  using Run = void (*)(const std::filesystem::path&, const exp::Budget&, const exp::Sweep&);
+  const std::pair<const char*, Run> experiments[] = {{"table1", exp::run_table1},
+                                                     {"sample-efficiency", exp::run_sample_efficiency},
+                                                     {"spatial", exp::run_spatial},
+                                                     {"can-in-bowl", exp::run_can_in_bowl},
+                                                     {"pusht", exp::run_pusht}};
+  for (const auto& [name, fn] : experiments)
+    if (all || a.which == name)
+      exp::run_experiment(w, threads, [&, fn = fn, name = name](const exp::Sweep& s) {
+        fn(sub(name), b, s);
+      });
+  if (w.is_root()) std::printf("results in %s\n", out.string().c_str());
 }
 
 Register reg("reproduce", [](CLI::App& app) {
@@ -67,6 +78,9 @@ Register reg("reproduce", [](CLI::App& app) {
   cmd->add_option("--seeds", args->seeds, "Training seeds per cell (default: the budget's)");
   cmd->add_option("--episodes", args->episodes,
                   "Evaluation rollouts per configuration (default: the budget's)");
+  cmd->add_option("--threads", args->threads,
+                  "OpenMP threads per process for training and evaluation (default: the preset's "
+                  "2; under mpirun the machine's cores shared by its ranks)");
   cmd->callback([args] { run_reproduce(*args); });
 });
 

@@ -48,6 +48,10 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     namespace fm = symflow::fm;
     fm::TrainConfig c = fm::TrainConfig::preset(args->budget);
     c.method = fm::parse_method(args->method);
+    // Under mpirun: each batch is shared over the ranks, each rank on its share of the cores
+    // (--set threads=N overrides).
+    symflow::dist::Comm& w = symflow::cli::world();
+    c.threads = symflow::cli::default_threads(c.threads);
     if (args->seed_set) c.seed = args->seed;
     nlohmann::json o = nlohmann::json::object();
     for (const std::string& kv : args->overrides) {
@@ -59,6 +63,7 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     c = fm::train_config_from_json(o, c);
     c.validate();
     fm::TrainOptions opt;
+    opt.comm = &w;
     opt.resume = !args->no_resume;
     opt.progress = !args->quiet;
     // A run folder this call creates is removed again if training fails before its first
@@ -66,18 +71,24 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     // folder that existed, or holds a checkpoint to resume from, is kept.
     namespace fs = std::filesystem;
     const bool existed = fs::exists(args->out);
+    if (w.size() > 1) w.barrier();  // rank 0 may create it below: every rank looks first
     fm::TrainResult r;
     try {
       r = fm::train(c, args->data, args->out, opt);
     } catch (...) {
       std::error_code ec;
-      if (!existed && !fs::exists(fs::path(args->out) / "checkpoint.safetensors", ec))
+      if (w.is_root() && !existed &&
+          !fs::exists(fs::path(args->out) / "checkpoint.safetensors", ec))
         fs::remove_all(args->out, ec);
       throw;
     }
+    if (!w.is_root()) return;
     std::printf("trained %s (%s budget): %lld steps in %.1f s (%.1f steps/s), loss %.5f",
                 args->method.c_str(), args->budget.c_str(), static_cast<long long>(r.steps),
                 r.seconds, r.steps_per_second, r.final_loss);
+    if (w.size() > 1)
+      std::printf(" (data-parallel over %d ranks x %d threads, %s)", w.size(), c.threads,
+                  w.name().c_str());
     if (r.val_loss >= 0) std::printf(", validation loss %.5f", r.val_loss);
     std::printf("\nrun folder: %s\n", r.run_dir.c_str());
   });

@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "common/dist.h"
+
 namespace symflow::cli {
 
 using Setup = std::function<void(CLI::App&)>;
@@ -26,5 +28,17 @@ inline std::vector<std::pair<std::string, Setup>>& registry() {
 struct Register {
   Register(std::string name, Setup setup) { registry().emplace_back(std::move(name), std::move(setup)); }
 };
+
+// The processes this program runs as: MPI_COMM_WORLD under mpirun / srun (a build with MPI),
+// else dist::serial(). main() sets it before any sub-command runs.
+inline dist::Comm*& world_ptr() {
+  static dist::Comm* w = &dist::serial();
+  return w;
+}
+inline dist::Comm& world() { return *world_ptr(); }
+
+// OpenMP threads for each process when the user sets none: the machine's cores shared by the
+// ranks on it (under MPI), or `fallback` (one process).
+int default_threads(int fallback);
 
 }  // namespace symflow::cli

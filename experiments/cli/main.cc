@@ -1,13 +1,32 @@
-// The `symflow` command-line program: collect, train, eval, reproduce, render, mirror-check,
-// commutant. Each sub-command lives in its own cli/cmd_<name>.cc.
+// The `symflow` program: collect, train, eval, reproduce, render, mirror-check, commutant. Each
+// sub-command lives in its own cli/cmd_<name>.cc. Started by mpirun or srun (a build with MPI),
+// `reproduce` shares its cells over the ranks and `train` shares each batch (docs/distributed.md).
 #include <algorithm>
 #include <cstdio>
 #include <exception>
+#include <memory>
 #include <string>
+#include <thread>
 
 #include "experiments/cli/command.h"
+#ifdef SYMFLOW_HAVE_MPI
+#include "common/mpi.h"
+#endif
 
-int main(int argc, char** argv) {
+namespace symflow::cli {
+
+int default_threads(int fallback) {
+  dist::Comm& w = world();
+  if (w.size() == 1) return fallback;
+  const int cores = std::max(1, int(std::thread::hardware_concurrency()));
+  return std::max(1, cores / std::max(1, w.local_size()));
+}
+
+}  // namespace symflow::cli
+
+namespace {
+
+int run(int argc, char** argv) {
   CLI::App app{"symflow: symmetry-constrained flow-matching robot policies"};
   app.require_subcommand(1);
   auto& reg = symflow::cli::registry();
@@ -28,16 +47,44 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  symflow::dist::Comm& world = symflow::cli::world();
+  const std::string who =
+      world.size() > 1 ? "symflow: rank " + std::to_string(world.rank()) + ": " : "symflow: ";
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
+    // Every rank parses the same words: only rank 0 prints the help or the error.
+    if (world.rank() != 0) return e.get_exit_code();
     return app.exit(e);
+  } catch (const symflow::dist::CollectiveError& e) {
+    // Every rank has thrown it: each says its part and all end normally.
+    std::fprintf(stderr, "%serror: %s\n", who.c_str(), e.what());
+    return 1;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "symflow: error: %s\n", e.what());
+    std::fprintf(stderr, "%serror: %s\n", who.c_str(), e.what());
+    // This rank alone may have failed: the others may be waiting for it in a collective.
+    if (world.size() > 1) world.abort(1);
     return 1;
   } catch (...) {
-    std::fprintf(stderr, "symflow: error: an exception that is not a std::exception\n");
+    std::fprintf(stderr, "%serror: an exception that is not a std::exception\n", who.c_str());
+    if (world.size() > 1) world.abort(1);
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+#ifdef SYMFLOW_HAVE_MPI
+  std::unique_ptr<symflow::dist::MpiSession> mpi;
+  try {
+    mpi = std::make_unique<symflow::dist::MpiSession>(&argc, &argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "symflow: error: %s\n", e.what());
+    return 1;
+  }
+  symflow::cli::world_ptr() = &mpi->world();
+#endif
+  return run(argc, argv);
 }

@@ -14,3 +14,7 @@ symflow_test(flowmatch_inputs_test SOURCES inputs_test.cc LIBS flowmatch TIMEOUT
 symflow_test(flowmatch_eval_threads_test SOURCES eval_threads_test.cc LIBS flowmatch
              TIMEOUT 300 LABELS threads)
 symflow_test(flowmatch_transformer_test SOURCES transformer_test.cc LIBS flowmatch TIMEOUT 120)
+# Data-parallel training with the ranks as threads (tests/support/thread_comm.h); the same under
+# mpirun is tests/mpi/.
+symflow_test(flowmatch_data_parallel_test SOURCES data_parallel_test.cc LIBS flowmatch TIMEOUT 300
+             LABELS threads)
