@@ -306,7 +306,8 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
       std::error_code ec;
       fs::remove(error_file, ec);
     } catch (const std::exception& e) {
-      if (sweep_.pass != Pass::kWork) throw;
+      if (sweep_.pass != Pass::kWork)
+        throw std::runtime_error("[" + name_ + "] cell " + name + ": " + e.what());
       // The other ranks go on; run_experiment() reports the cell after the work pass.
       const std::string what = name + ": " + e.what();
       std::fprintf(stderr, "[%s rank %d] cell %s failed: %s\n", name_.c_str(),

@@ -226,14 +226,18 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
       cmd << (k ? ", \\\n     " : "") << gp_quote(dat_name) << " index " << k
           << " using 1:2:3 with yerrorlines lw 2 title " << gp_quote(series[k].name);
   }
-  // gnuplot writes the figures under temporary names, renamed into place once it succeeded.
+  // gnuplot writes the figures under temporary names, renamed into place once it succeeded. The
+  // saved script names the final files (run by hand it remakes them); the temporary names come
+  // in as variables on gnuplot's command line, so the script's bytes depend on nothing else.
   AtomicFile png_out(base + ".png"), svg_out(base + ".svg");
   const std::string png = png_out.tmp().filename().string();
   const std::string svg = svg_out.tmp().filename().string();
-  gp << "set terminal pngcairo noenhanced size 900,540 font 'sans,11'\nset output " << gp_quote(png)
-     << "\n"
+  const std::string file_stem = fs::path(base).filename().string();
+  gp << "if (!exists('png_file')) png_file = " << gp_quote(file_stem + ".png") << "\n"
+     << "if (!exists('svg_file')) svg_file = " << gp_quote(file_stem + ".svg") << "\n"
+     << "set terminal pngcairo noenhanced size 900,540 font 'sans,11'\nset output png_file\n"
      << cmd.str() << "\n"
-     << "set terminal svg noenhanced size 900,540 dynamic\nset output " << gp_quote(svg) << "\n"
+     << "set terminal svg noenhanced size 900,540 dynamic\nset output svg_file\n"
      << cmd.str() << "\nunset output\n";
   write_file_atomic(base + ".gp", gp.str());
   // gnuplot runs in the figure's folder (the script names its files relative to it), from an
@@ -242,7 +246,9 @@ bool plot(const fs::path& stem, const FigureSpec& spec, const std::vector<Series
   const fs::path dir =
       fs::path(base).has_parent_path() ? fs::path(base).parent_path() : fs::path(".");
   const std::string script = "./" + fs::path(base + ".gp").filename().string();
-  const ProcessResult r = run_program({"gnuplot", script}, dir);
+  const ProcessResult r = run_program(
+      {"gnuplot", "-e", "png_file = " + gp_quote(png) + "; svg_file = " + gp_quote(svg), script},
+      dir);
   if (!r.started) {
     std::fprintf(stderr, "symflow: cannot plot %s: %s\n", base.c_str(), r.error.c_str());
     return false;

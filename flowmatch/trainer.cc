@@ -425,6 +425,9 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
   // Every rank decides from the same file (rank 0 writes nothing before the first step).
   const bool resume = options.resume && fs::exists(ckpt);
   if (resume) trainer.load(run_dir);
+  // The last logged loss and validation loss of the resumed part: what a call with no step
+  // left to do reports (a run resumed after its last checkpoint, e.g. killed while evaluating).
+  double resumed_loss = 0, resumed_val = -1;
   if (!root) {
     // Rank 0 keeps the run folder; the others only compute their share of every step.
   } else if (resume) {
@@ -434,8 +437,12 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
     while (std::getline(in, line)) {
       if (line.empty()) continue;
       auto j = nlohmann::json::parse(line, nullptr, false);
-      if (!j.is_discarded() && j.value("step", int64_t(0)) <= trainer.steps_done())
+      if (!j.is_discarded() && j.value("step", int64_t(0)) <= trainer.steps_done()) {
         kept += line + "\n";
+        if (j.contains("loss") && j["loss"].is_number()) resumed_loss = j["loss"].get<double>();
+        if (j.contains("val_loss") && j["val_loss"].is_number())
+          resumed_val = j["val_loss"].get<double>();
+      }
     }
     in.close();
     write_file_atomic(metrics_path, kept);
@@ -450,10 +457,11 @@ TrainResult train(const TrainConfig& config, const DemoDataset& demos, const std
   const bool progress = options.progress && root;
   const bool tty = progress && isatty(fileno(stderr));
   const int64_t start = trainer.steps_done();
-  double period_loss = 0, last_period_loss = 0;
+  double period_loss = 0, last_period_loss = resumed_loss;
   int64_t period_n = 0;
   TrainResult r;
   r.run_dir = run_dir;
+  r.val_loss = resumed_val;
   auto last_draw = std::chrono::steady_clock::now();
   while (trainer.steps_done() < end) {
     const double loss = trainer.step();

@@ -18,6 +18,7 @@ struct ReproduceArgs {
   std::string methods;  // comma-separated subset of the four methods (default: all)
   int seeds = 0;        // override the budget's number of training seeds (0: keep)
   int episodes = 0;     // override the budget's evaluation rollouts per configuration (0: keep)
+  int renders = -1;     // override the budget's rendered rollouts per configuration (-1: keep)
   int threads = 0;      // per process (0: the preset's; under MPI the cores shared by the ranks)
 };
 
@@ -39,6 +40,7 @@ void run_reproduce(const ReproduceArgs& a) {
     throw std::invalid_argument("reproduce: --seeds and --episodes must be positive");
   if (a.seeds > 0) b.seeds = a.seeds;
   if (a.episodes > 0) b.eval_episodes = a.episodes;
+  if (a.renders >= 0) b.render_episodes = a.renders;
   const std::filesystem::path out =
       a.out.empty() ? std::filesystem::path("results") / (a.which + "-" + a.budget)
                     : std::filesystem::path(a.out);
@@ -78,6 +80,10 @@ Register reg("reproduce", [](CLI::App& app) {
   cmd->add_option("--seeds", args->seeds, "Training seeds per cell (default: the budget's)");
   cmd->add_option("--episodes", args->episodes,
                   "Evaluation rollouts per configuration (default: the budget's)");
+  cmd->add_option("--renders", args->renders,
+                  "Rendered policy rollouts per configuration of each seed-0 cell (default: the "
+                  "budget's 1; 0: none)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--threads", args->threads,
                   "OpenMP threads per process for training and evaluation (default: the preset's "
                   "2; under mpirun the machine's cores shared by its ranks)");

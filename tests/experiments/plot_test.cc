@@ -118,3 +118,24 @@ TEST(Report, PlotReportsGnuplotsExitStatus) {
     EXPECT_EQ(e.path().string().find(".tmp."), std::string::npos) << e.path();
   fs::remove_all(dir);
 }
+
+// The saved script names the final figures, not the temporary files gnuplot wrote first: run by
+// hand in its folder it remakes them, and two runs of the same figure save the same script.
+TEST(Report, SavedScriptNamesTheFinalFiguresAndRemakesThem) {
+  if (!on_path("gnuplot")) GTEST_SKIP() << "gnuplot is not on PATH";
+  const fs::path dir = fs::temp_directory_path() / ("symflow_plot_" + unique_tag());
+  fs::create_directories(dir);
+  ASSERT_TRUE(plot(dir / "fig", kSpec, kSeries));
+  const std::string script = slurp(dir / "fig.gp");
+  EXPECT_EQ(script.find(".tmp."), std::string::npos) << script;
+  EXPECT_NE(script.find("'fig.png'"), std::string::npos) << script;
+  ASSERT_TRUE(plot(dir / "fig", kSpec, kSeries));
+  EXPECT_EQ(slurp(dir / "fig.gp"), script);
+  fs::remove(dir / "fig.png");
+  fs::remove(dir / "fig.svg");
+  const std::string cmd = "cd '" + dir.string() + "' && gnuplot fig.gp > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  EXPECT_GT(fs::file_size(dir / "fig.png"), 8u);
+  EXPECT_GT(fs::file_size(dir / "fig.svg"), 8u);
+  fs::remove_all(dir);
+}

@@ -324,6 +324,28 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   std::filesystem::remove_all(b);
 }
 
+// A run resumed after its last step (killed while it was being evaluated, say) has nothing to
+// train and reports the loss and validation loss it logged, not zeros.
+TEST(Trainer, ResumeAfterTheLastStepReportsTheLoggedLosses) {
+  fm::DemoDataset ds = bimodal_dataset(400, -1, 1, 3);
+  fm::TrainConfig c = toy_config(fm::Method::kBaseline);
+  c.steps = 30;
+  c.width = 16;
+  c.log_every = 10;
+  c.val_fraction = 0.2;
+  fm::TrainOptions quiet;
+  quiet.progress = false;
+  const std::string dir = temp_dir("run_done");
+  const fm::TrainResult first = fm::train(c, ds, dir, quiet);
+  ASSERT_GT(first.final_loss, 0);
+  ASSERT_GE(first.val_loss, 0);
+  const fm::TrainResult again = fm::train(c, ds, dir, quiet);
+  EXPECT_EQ(again.steps, 30);
+  EXPECT_EQ(again.final_loss, first.final_loss);
+  EXPECT_EQ(again.val_loss, first.val_loss);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Trainer, NonFiniteLossStopsNamingTheStep) {
   fm::DemoDataset ds = bimodal_dataset(200, -1, 1, 4);
   fm::TrainConfig c = toy_config(fm::Method::kBaseline);
