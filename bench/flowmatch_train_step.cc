@@ -9,46 +9,14 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <random>
 #include <string>
 
+#include "bench/synthetic_demos.h"
 #include "flowmatch/trainer.h"
 
 namespace fm = symflow::fm;
 
 namespace {
-
-// Left/right blocks of `half` dimensions swapped; the first entry of each block negated.
-symflow::eq::SignedPerm swap_halves(int n) {
-  symflow::eq::SignedPerm p = symflow::eq::SignedPerm::identity(n);
-  const int h = n / 2;
-  for (int i = 0; i < n; ++i) {
-    p.perm[i] = i < h ? i + h : i - h;
-    p.sign[i] = (i % h == 0) ? -1 : 1;
-  }
-  return p;
-}
-
-fm::DemoDataset synthetic(int d_obs, int d_act, int episodes, int length) {
-  fm::DemoDataset ds;
-  ds.task = "synthetic";
-  ds.variant = "default";
-  for (int i = 0; i < d_obs; ++i) ds.obs_names.push_back("o" + std::to_string(i));
-  for (int i = 0; i < d_act; ++i) ds.act_names.push_back("a" + std::to_string(i));
-  ds.obs_reflection = swap_halves(d_obs);
-  ds.act_reflection = swap_halves(d_act);
-  std::mt19937_64 rng(0);
-  std::normal_distribution<float> g(0, 1);
-  for (int e = 0; e < episodes; ++e) {
-    fm::Episode ep;
-    ep.length = length;
-    ep.success = true;
-    for (int t = 0; t < length * d_obs; ++t) ep.obs.push_back(g(rng));
-    for (int t = 0; t < length * d_act; ++t) ep.actions.push_back(g(rng));
-    ds.episodes.push_back(ep);
-  }
-  return ds;
-}
 
 // CPU time of the whole process (all threads), in seconds.
 double process_cpu_seconds() {
@@ -71,7 +39,7 @@ int main(int argc, char** argv) {
     if (a == "--only") only = argv[i + 1];
   }
   omp_set_num_threads(threads);
-  fm::DemoDataset ds = synthetic(32, 20, 20, 100);
+  fm::DemoDataset ds = symflow::bench::synthetic_demos(32, 20, 20, 100);
   std::printf("train step, %s budget, %d threads, %d timed steps (after 3 warm-up steps)\n",
               budget.c_str(), threads, steps);
   std::printf(

@@ -15,6 +15,7 @@ PKGS=(
   nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   gnuplot-nox
+  libopenmpi-dev openmpi-bin
 )
 if [ "${1:-}" = "--sanitizers" ]; then
   # clang (the unversioned name) and libfuzzer-14-dev: fuzz/run_short.sh, CI's fuzz phase.

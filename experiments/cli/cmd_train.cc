@@ -87,8 +87,8 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
                 args->method.c_str(), args->budget.c_str(), static_cast<long long>(r.steps),
                 r.seconds, r.steps_per_second, r.final_loss);
     if (w.size() > 1)
-      std::printf(" (data-parallel over %d ranks x %d threads, %s)", w.size(), c.threads,
-                  w.name().c_str());
+      std::printf(" (data-parallel over %d ranks, %d thread%s each, %s)", w.size(), c.threads,
+                  c.threads == 1 ? "" : "s", w.name().c_str());
     if (r.val_loss >= 0) std::printf(", validation loss %.5f", r.val_loss);
     std::printf("\nrun folder: %s\n", r.run_dir.c_str());
   });
