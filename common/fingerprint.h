@@ -12,6 +12,7 @@
 #pragma once
 
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -33,6 +34,13 @@ class Fingerprint {
     return *this;
   }
   Fingerprint& add(const char* s) { return add(std::string_view(s)); }
+  // Raw bytes as they are in memory (a check within one machine, e.g. that ranks hold the same
+  // floats; not portable across byte orders).
+  Fingerprint& add_bytes(const void* data, size_t n) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (size_t i = 0; i < n; ++i) byte(p[i]);
+    return *this;
+  }
   // round(x / quantum) as an integer (-0 and +0 alike). Throws std::invalid_argument for a
   // non-finite x or one too large for the quantum.
   Fingerprint& add_quantized(double x, double quantum) { return add(quantize(x, quantum)); }

@@ -109,12 +109,15 @@ fm::TrainConfig Experiment::train_config() const {
 // <data>.h5 and its record <data>.json (what data.jsonl lists); both written atomically, the
 // record last, so a data set without its record is collected again. Two ranks that need the
 // same data set at once both collect it (identically: episode i is seeded by i).
+fs::path Experiment::data_file(const std::string& data_name, const char* ext) const {
+  return out_ / "data" / (data_name + ext);
+}
+
 std::string Experiment::dataset(const std::string& task, const std::string& variant,
                                 fm::ConfigSet configs, int demos) {
   CellSpec s{task, variant, configs, demos, fm::Method::kBaseline, 0};
-  const fs::path path = out_ / "data" / (s.data_name() + ".h5");
-  fs::path record_path = path;
-  record_path.replace_extension(".json");
+  const fs::path path = data_file(s.data_name(), ".h5"),
+                 record_path = data_file(s.data_name(), ".json");
   if (fs::exists(path) && fs::exists(record_path)) return path.string();
   fs::create_directories(path.parent_path());
   fm::CollectOptions o;
@@ -143,7 +146,7 @@ std::string Experiment::dataset(const std::string& task, const std::string& vari
 void Experiment::log_dataset(const CellSpec& spec) {
   const std::string name = spec.data_name();
   if (!logged_data_.insert(name).second) return;
-  const fs::path record_path = out_ / "data" / (name + ".json");
+  const fs::path record_path = data_file(name, ".json");
   std::ifstream in(record_path);
   nlohmann::json record = nlohmann::json::parse(in, nullptr, false);
   if (!in || record.is_discarded())
@@ -154,28 +157,12 @@ void Experiment::log_dataset(const CellSpec& spec) {
 
 namespace {
 
-fm::EvalResult eval_from_json(const nlohmann::json& j) {
-  fm::EvalResult r;
-  r.episodes = j.at("episodes").get<int>();
-  r.successes = j.at("successes").get<int>();
-  r.success_rate = j.at("success_rate").get<double>();
-  r.std_error = j.at("std_error").get<double>();
-  r.ci_low = j.at("ci95_low").get<double>();
-  r.ci_high = j.at("ci95_high").get<double>();
-  r.mean_steps = j.at("mean_steps").get<double>();
-  r.mean_score = j.at("mean_score").get<double>();
-  r.success = j.at("success").get<std::vector<uint8_t>>();
-  r.steps = j.at("steps").get<std::vector<int>>();
-  r.score = j.at("score").get<std::vector<double>>();
-  return r;
-}
-
 CellResult result_from_cell(const CellSpec& spec, const nlohmann::json& cell) {
   const nlohmann::json& rec = cell.at("record");
   CellResult res;
   res.spec = spec;
-  res.e = eval_from_json(rec.at("eval_e"));
-  res.gr = eval_from_json(rec.at("eval_g_r"));
+  res.e = fm::EvalResult::from_json(rec.at("eval_e"));
+  res.gr = fm::EvalResult::from_json(rec.at("eval_g_r"));
   res.train_seconds = rec.at("train_seconds").get<double>();
   res.eval_seconds = rec.at("eval_seconds").get<double>();
   res.final_loss = rec.at("final_loss").get<double>();
@@ -285,11 +272,10 @@ nlohmann::json Experiment::compute_cell(const CellSpec& spec, const fs::path& ce
 CellResult Experiment::run_cell(const CellSpec& spec) {
   const std::string name = spec.run_name();
   const int ranks = sweep_.comm ? sweep_.comm->size() : 1;
-  auto [it, first] = owner_.try_emplace(name, int(owner_.size()) % ranks);
-  (void)first;
+  const int owner = owner_.try_emplace(name, int(owner_.size()) % ranks).first->second;
   CellResult placeholder;
   placeholder.spec = spec;
-  if (sweep_.pass == Pass::kWork && it->second != sweep_.comm->rank()) return placeholder;
+  if (sweep_.pass == Pass::kWork && owner != sweep_.comm->rank()) return placeholder;
 
   const fs::path cell_file = out_ / "cells" / (name + ".json");
   fs::path error_file = cell_file;

@@ -129,6 +129,8 @@ class Experiment {
   nlohmann::json compute_cell(const CellSpec& spec, const std::filesystem::path& cell_file);
   nlohmann::json read_cell(const CellSpec& spec, const std::filesystem::path& cell_file) const;
   void log_dataset(const CellSpec& spec);
+  // <out_dir>/data/<data_name><ext>: the demonstrations (.h5) and their record (.json).
+  std::filesystem::path data_file(const std::string& data_name, const char* ext) const;
 
   std::filesystem::path out_;
   Budget budget_;

@@ -18,6 +18,22 @@ nlohmann::json EvalResult::to_json() const {
           {"mean_score", mean_score}, {"score", score}};
 }
 
+EvalResult EvalResult::from_json(const nlohmann::json& j) {
+  EvalResult r;
+  r.episodes = j.at("episodes").get<int>();
+  r.successes = j.at("successes").get<int>();
+  r.success_rate = j.at("success_rate").get<double>();
+  r.std_error = j.at("std_error").get<double>();
+  r.ci_low = j.at("ci95_low").get<double>();
+  r.ci_high = j.at("ci95_high").get<double>();
+  r.mean_steps = j.at("mean_steps").get<double>();
+  r.mean_score = j.at("mean_score").get<double>();
+  r.success = j.at("success").get<std::vector<uint8_t>>();
+  r.steps = j.at("steps").get<std::vector<int>>();
+  r.score = j.at("score").get<std::vector<double>>();
+  return r;
+}
+
 std::unique_ptr<sims::Env> make_task_env(const std::string& task, const std::string& variant) {
   if (task == "toy_reach") return std::make_unique<ToyReachEnv>();
   return sims::make_env(task, variant == "default" ? "" : variant);

@@ -45,6 +45,9 @@ struct EvalResult {
   std::vector<int> steps;        // per episode
   std::vector<double> score;     // per episode
   nlohmann::json to_json() const;
+  // The inverse of to_json() (extra keys, e.g. "config" and "seed", are ignored). Throws
+  // nlohmann::json::exception naming a missing or mistyped key.
+  static EvalResult from_json(const nlohmann::json& j);
 };
 
 // Rolls out `model` (e.g. Policy::load(run_dir).model() or Trainer::ema_model()) on clones of

@@ -14,6 +14,7 @@
 
 #include "autodiff/ops.h"
 #include "common/atomic_file.h"
+#include "common/fingerprint.h"
 #include "equivariance/basis_fingerprint.h"
 #include "nn/checkpoint.h"
 #include "nn/init.h"
@@ -51,6 +52,7 @@ std::string format_duration(double s) {
 struct Trainer::Batch {
   int B = 0;
   std::vector<float> obs, a1, a0, k, ak, target, obs_g, ak_g;
+  std::vector<float> spare;  // a dropped row (data-parallel): observation, then 4 chunks
 };
 
 Trainer::Trainer(const TrainConfig& config, const DemoDataset& demos, dist::Comm& comm)
@@ -140,8 +142,13 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
   b.k.resize(R);
   b.ak.resize(size_t(R) * C);
   b.target.resize(size_t(R) * C);
-  // A row outside [lo, hi) is drawn into these and dropped.
-  std::vector<float> spare_obs(O), spare_a(C), spare_a0(C), spare_ak(C), spare_target(C);
+  // A row outside [lo, hi) is drawn into b.spare and dropped (sized once: no allocation per step).
+  b.spare.resize(size_t(O) + 4 * size_t(C));
+  float* const spare_obs = b.spare.data();
+  float* const spare_a = spare_obs + O;
+  float* const spare_a0 = spare_a + C;
+  float* const spare_ak = spare_a0 + C;
+  float* const spare_target = spare_ak + C;
   nn::Rng rng(mix_seed(cfg_.seed, stream, uint64_t(index)));
   const bool symaug = allow_symaug && cfg_.method == Method::kSymAug;
   const bool offline = cfg_.symaug_mode == "offline";
@@ -151,11 +158,11 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
   for (int i = 0; i < B; ++i) {
     const bool keep = i >= lo && i < hi;
     const size_t r = keep ? size_t(i - lo) : 0;
-    float* o = keep ? &b.obs[r * O] : spare_obs.data();
-    float* a = keep ? &b.a1[r * C] : spare_a.data();
-    float* a0_row = keep ? &b.a0[r * C] : spare_a0.data();
-    float* ak_row = keep ? &b.ak[r * C] : spare_ak.data();
-    float* target_row = keep ? &b.target[r * C] : spare_target.data();
+    float* o = keep ? &b.obs[r * O] : spare_obs;
+    float* a = keep ? &b.a1[r * C] : spare_a;
+    float* a0_row = keep ? &b.a0[r * C] : spare_a0;
+    float* ak_row = keep ? &b.ak[r * C] : spare_ak;
+    float* target_row = keep ? &b.target[r * C] : spare_target;
     bool flip = false;
     if (symaug && offline) {
       // The doubled data set: windows n..2n-1 are the reflected copies.
@@ -325,13 +332,10 @@ double Trainer::validation_loss() {
 }
 
 uint64_t Trainer::parameter_hash() const {
-  uint64_t h = 0xcbf29ce484222325ull;  // FNV-1a over the parameters' bytes, in order
-  for (const ad::Param<float>* p : params_) {
-    const auto* bytes = reinterpret_cast<const unsigned char*>(p->value.data());
-    for (size_t i = 0; i < size_t(p->value.numel()) * sizeof(float); ++i)
-      h = (h ^ bytes[i]) * 0x100000001b3ull;
-  }
-  return h;
+  Fingerprint f;  // over the parameters' bytes, in order
+  for (const ad::Param<float>* p : params_)
+    f.add_bytes(p->value.data(), size_t(p->value.numel()) * sizeof(float));
+  return f.value();
 }
 
 void Trainer::save(const std::string& run_dir) {

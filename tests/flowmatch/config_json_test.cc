@@ -12,6 +12,7 @@
 #include <string>
 
 #include "flowmatch/config.h"
+#include "flowmatch/evaluate.h"
 #include "flowmatch/policy.h"
 
 namespace fm = symflow::fm;
@@ -150,3 +151,31 @@ TEST(RunConfigJson, EveryMessageNamesItsField) {
 }
 
 }  // namespace
+
+// EvalResult::from_json reads back what to_json wrote (a reproduction's cell files hold it), and
+// names the key that is missing.
+TEST(EvalResultJson, RoundTripsEveryFieldAndNamesAMissingKey) {
+  symflow::fm::EvalResult r;
+  r.episodes = 3;
+  r.successes = 2;
+  r.success_rate = 2.0 / 3.0;
+  r.std_error = 0.27;
+  r.ci_low = 0.21;
+  r.ci_high = 0.94;
+  r.mean_steps = 101.5;
+  r.mean_score = 0.8125;
+  r.success = {1, 0, 1};
+  r.steps = {90, 150, 64};
+  r.score = {1.0, 0.4375, 1.0};
+  nlohmann::json j = r.to_json();
+  j["config"] = "g_r";  // extra keys of the metrics records are ignored
+  const symflow::fm::EvalResult back = symflow::fm::EvalResult::from_json(j);
+  EXPECT_EQ(back.to_json(), r.to_json());
+  j.erase("mean_score");
+  try {
+    symflow::fm::EvalResult::from_json(j);
+    FAIL() << "a record without mean_score was accepted";
+  } catch (const nlohmann::json::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("mean_score"), std::string::npos) << e.what();
+  }
+}
