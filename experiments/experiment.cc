@@ -31,6 +31,8 @@ Budget Budget::named(const std::string& name) {
     b.seeds = 1;
     b.eval_episodes = 2;
     b.render_episodes = 1;
+    b.pusht.demos = 3;
+    b.pusht.demo_counts = {3};
   } else if (name == "quick") {
     // The qualitative picture of Table I within about half an hour on 2 cores.
     b.demos = 50;
@@ -38,6 +40,13 @@ Budget Budget::named(const std::string& name) {
     b.seeds = 3;
     b.eval_episodes = 20;
     b.render_episodes = 1;
+    b.pusht.demos = 1000;
+    b.pusht.demo_counts = {100, 300, 1000};
+    b.pusht.action_noise = 0.0;
+    // A 4 x 512 MLP (the 3 x 128 of the other tasks scores 0.20 on Push-T, docs/pusht.md);
+    // equivnet as the equivariant MLP, at the cost of a plain one (the C2 average runs twice).
+    b.pusht.train = {{"width", 512}, {"depth", 4}, {"steps", 15000}, {"batch_size", 256},
+                     {"equivnet_arch", "emlp"}};
   } else if (name == "paper") {
     // The paper's protocol: 3 seeds, 50 rollouts in e and 50 in g_r per seed.
     b.demos = 100;
@@ -45,6 +54,13 @@ Budget Budget::named(const std::string& name) {
     b.seeds = 3;
     b.eval_episodes = 50;
     b.render_episodes = 1;
+    b.pusht.demos = 1000;
+    b.pusht.demo_counts = {100, 250, 500, 1000};
+    b.pusht.action_noise = 0.0;
+    b.pusht.train = {{"width", 512},          {"depth", 4},
+                     {"steps", 60000},        {"batch_size", 256},
+                     {"equivnet_arch", "emlp"}, {"val_every", 5000},
+                     {"checkpoint_every", 10000}};
   } else {
     throw std::invalid_argument("unknown budget '" + name + "': expected smoke, quick or paper");
   }
@@ -52,10 +68,18 @@ Budget Budget::named(const std::string& name) {
 }
 
 nlohmann::json Budget::to_json() const {
-  return {{"name", name},   {"demos", demos},
-          {"demo_counts", demo_counts}, {"seeds", seeds},
-          {"eval_episodes", eval_episodes}, {"render_episodes", render_episodes},
-          {"methods", methods}};
+  return {{"name", name},
+          {"demos", demos},
+          {"demo_counts", demo_counts},
+          {"seeds", seeds},
+          {"eval_episodes", eval_episodes},
+          {"render_episodes", render_episodes},
+          {"methods", methods},
+          {"pusht",
+           {{"demos", pusht.demos},
+            {"demo_counts", pusht.demo_counts},
+            {"action_noise", pusht.action_noise},
+            {"train", pusht.train}}}};
 }
 
 std::string CellSpec::data_name() const {
@@ -74,7 +98,7 @@ Experiment::Experiment(fs::path out_dir, Budget budget, std::string name, Sweep 
   if (!reporting()) return;
   // "train" is the configuration every cell trains with, up to the cell's method and seed.
   nlohmann::json cfg = {
-      {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train_config())}};
+      {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train_config(name_))}};
   write_file_atomic(out_ / "config.json", cfg.dump(2) + "\n");
   // The logs list this run's cells (resumed ones included), each once per listing.
   write_file_atomic(out_ / "metrics.jsonl", "");
@@ -96,12 +120,13 @@ void Experiment::print(const std::string& text) const {
   if (reporting()) std::fputs(text.c_str(), stdout);
 }
 
-fm::TrainConfig Experiment::train_config() const {
+fm::TrainConfig Experiment::train_config(const std::string& task) const {
   fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name);
   // The network predicts the clean chunk (TrainConfig::output): with the velocity output the
   // noise survived into the sampled chunks and no policy succeeded on box_lift or cabinet_open
   // (0/20 in e, even after 20000 steps); with "clean" a quick baseline opens the cabinet 11/20.
   cfg.output = "clean";
+  if (task == "pusht") cfg = fm::train_config_from_json(budget_.pusht.train, cfg);
   if (sweep_.threads > 0) cfg.threads = sweep_.threads;
   return cfg;
 }
@@ -124,6 +149,7 @@ std::string Experiment::dataset(const std::string& task, const std::string& vari
   o.episodes = demos;
   o.seed = 0;
   o.configs = configs;
+  if (task == "pusht") o.action_noise = budget_.pusht.action_noise;
   if (sweep_.threads > 0) o.threads = sweep_.threads;
   const double t = now_seconds();
   fm::CollectResult r = fm::collect_demos(task, variant, o, path.string());
@@ -135,6 +161,8 @@ std::string Experiment::dataset(const std::string& task, const std::string& vari
                                  {"task", task},
                                  {"variant", variant},
                                  {"configs", fm::config_set_name(configs)},
+                                 {"expert", o.expert.empty() ? "default" : o.expert},
+                                 {"action_noise", o.action_noise},
                                  {"episodes", r.episodes},
                                  {"expert_success", r.success_rate},
                                  {"steps", r.steps},
@@ -178,7 +206,7 @@ nlohmann::json Experiment::read_cell(const CellSpec& spec, const fs::path& cell_
     throw std::runtime_error(cell_file.string() + ": not a cell file (expected JSON with a "
                              "'record'); delete it to run the cell again");
   // A cell of another configuration would mix two experiments in one table.
-  fm::TrainConfig cfg = train_config();
+  fm::TrainConfig cfg = train_config(spec.task);
   cfg.method = spec.method;
   cfg.seed = spec.seed;
   const nlohmann::json want_train = fm::to_json(cfg), want_budget = budget_.to_json();
@@ -194,7 +222,7 @@ nlohmann::json Experiment::compute_cell(const CellSpec& spec, const fs::path& ce
   const std::string data = dataset(spec.task, spec.variant, spec.demo_configs, spec.demos);
   const fs::path run_dir = out_ / "runs" / spec.run_name();
 
-  fm::TrainConfig cfg = train_config();
+  fm::TrainConfig cfg = train_config(spec.task);
   cfg.method = spec.method;
   cfg.seed = spec.seed;
   fm::TrainOptions topt;

@@ -37,6 +37,15 @@ struct Budget {
   int render_episodes = 1;   // rendered policy rollouts per configuration (first seed only)
   std::vector<std::string> methods = {"baseline", "symaug", "equivreg", "equivnet"};
 
+  // Push-T's recipe (reproduce pusht, docs/pusht.md): its own data sets and network. The other
+  // tasks use the fields above and the TrainConfig preset of the budget's name.
+  struct PushT {
+    int demos = 100;                // the zero-shot data set (e only)
+    std::vector<int> demo_counts;   // the sample-efficiency sweep (e and g_r)
+    double action_noise = 0.0;      // DART noise of the collection (fm::CollectOptions), px
+    nlohmann::json train = nlohmann::json::object();  // TrainConfig fields over the preset
+  } pusht;
+
   static Budget named(const std::string& name);  // throws on an unknown name
   nlohmann::json to_json() const;
 };
@@ -118,9 +127,10 @@ class Experiment {
             const std::vector<Series>& series) const;
   void print(const std::string& text) const;
 
-  // The TrainConfig every cell starts from: the budget's preset with the experiments' choices
-  // applied (the clean-chunk output, see run_cell); written to config.json as "train".
-  fm::TrainConfig train_config() const;
+  // The TrainConfig every cell of `task` starts from: the budget's preset with the experiments'
+  // choices applied (the clean-chunk output, see run_cell) and, for "pusht", the budget's Push-T
+  // fields over it; config.json's "train" is train_config(<experiment name>) (Push-T's for pusht).
+  fm::TrainConfig train_config(const std::string& task = "") const;
 
   // Elapsed wall time since construction.
   double seconds() const;

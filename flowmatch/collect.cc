@@ -3,9 +3,12 @@
 
 #include <omp.h>
 
+#include <cmath>
 #include <exception>
 #include <stdexcept>
 #include <vector>
+
+#include "common/rng.h"
 
 namespace symflow::fm {
 
@@ -36,10 +39,14 @@ sims::MirrorSide episode_config(ConfigSet set, int i) {
   return i % 2 == 0 ? sims::MirrorSide::kE : sims::MirrorSide::kGr;
 }
 
-// One expert episode on `env`: obs[t] is observed before actions[t] is applied.
-Episode run_episode(sims::Env& env, sims::Expert& expert, uint64_t seed, sims::MirrorSide config) {
+// One expert episode on `env`: obs[t] is observed before actions[t] is applied; with
+// `action_noise` the env executes actions[t] plus noise (mirrored in g_r) instead.
+Episode run_episode(sims::Env& env, sims::Expert& expert, uint64_t seed, sims::MirrorSide config,
+                    double action_noise) {
   const int d_obs = env.obs_dim(), d_act = env.act_dim();
-  std::vector<double> obs(d_obs), act(d_act);
+  std::vector<double> obs(d_obs), act(d_act), noise(d_act), executed(d_act);
+  const eq::SignedPerm reflect = env.act_reflection();
+  Rng rng(seed * 0x9E3779B97F4A7C15ull + 0xDA3E39CB94B95BDBull);
   Episode e;
   e.seed = seed;
   e.config = config;
@@ -51,7 +58,18 @@ Episode run_episode(sims::Env& env, sims::Expert& expert, uint64_t seed, sims::M
     for (double v : obs) e.obs.push_back(float(v));
     for (double v : act) e.actions.push_back(float(v));
     ++e.length;
-    sims::StepResult r = env.step(act.data());
+    const double* to_execute = act.data();
+    if (action_noise > 0) {
+      for (int j = 0; j < d_act; ++j) noise[j] = action_noise * standard_normal(rng);
+      if (config == sims::MirrorSide::kGr) {
+        std::vector<double> mirrored(d_act);
+        reflect.apply(noise.data(), mirrored.data());
+        noise = mirrored;
+      }
+      for (int j = 0; j < d_act; ++j) executed[j] = act[j] + noise[j];
+      to_execute = executed.data();
+    }
+    sims::StepResult r = env.step(to_execute);
     if (r.done) break;
   }
   e.success = env.success();
@@ -64,6 +82,8 @@ DemoDataset collect(const sims::Env& prototype, const ExpertFactory& make_expert
                     const CollectOptions& o) {
   if (o.episodes < 1) throw std::invalid_argument("collect: episodes must be >= 1");
   if (o.threads < 1) throw std::invalid_argument("collect: threads must be >= 1");
+  if (!(o.action_noise >= 0) || !std::isfinite(o.action_noise))
+    throw std::invalid_argument("collect: action_noise must be finite and >= 0");
   DemoDataset ds;
   ds.task = prototype.task();
   ds.variant = prototype.variant();
@@ -89,7 +109,8 @@ DemoDataset collect(const sims::Env& prototype, const ExpertFactory& make_expert
       try {
         auto expert = make_expert(*env);
         episodes[i] =
-            run_episode(*env, *expert, o.seed + uint64_t(i), episode_config(o.configs, i));
+            run_episode(*env, *expert, o.seed + uint64_t(i), episode_config(o.configs, i),
+                        o.action_noise);
       } catch (...) {
 #pragma omp critical(symflow_collect_error)
         if (!error) error = std::current_exception();
@@ -127,8 +148,10 @@ CollectResult collect_demos(const sims::Env& prototype, const ExpertFactory& mak
 CollectResult collect_demos(const std::string& task, const std::string& variant,
                             const CollectOptions& o, const std::string& out_path) {
   std::unique_ptr<sims::Env> env = sims::make_env(task, variant);
+  sims::make_expert(*env, o.expert);  // an unknown expert name fails before any work
+  const std::string name = o.expert;
   return collect_demos(
-      *env, [](const sims::Env& e) { return sims::make_expert(e); }, o, out_path);
+      *env, [name](const sims::Env& e) { return sims::make_expert(e, name); }, o, out_path);
 }
 
 }  // namespace symflow::fm

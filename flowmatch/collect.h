@@ -32,6 +32,15 @@ struct CollectOptions {
   ConfigSet configs = ConfigSet::kE;  // kBoth alternates e (even i) and g_r (odd i)
   int threads = 2;                    // OpenMP threads (results do not depend on it)
   bool successful_only = false;       // drop the episodes the expert failed (else kept, flagged)
+  // The scripted expert (sims::make_expert's name; "" = the task's default).
+  std::string expert;
+  // DART-style noise injection (Laskey et al. 2017): the env executes the expert's action plus
+  // Gaussian noise of this standard deviation (in action units, e.g. px for Push-T) on every
+  // component, while the dataset records the expert's own action, so the demonstrations show
+  // the expert recovering from the states its perturbed self visits. The noise of episode i is
+  // drawn from its own stream (seeded by seed + i) and reflected by the action representation
+  // in g_r, so the g_r episode of a seed is the mirror image of the e episode. 0 = none.
+  double action_noise = 0.0;
 };
 
 using ExpertFactory = std::function<std::unique_ptr<sims::Expert>(const sims::Env&)>;

@@ -77,7 +77,9 @@ class Expert {
 
 // Registry: "pusht", "reach", "box_lift", "cabinet_open", "can_in_bowl"; variant "" = default.
 std::unique_ptr<Env> make_env(const std::string& task, const std::string& variant = "");
-std::unique_ptr<Expert> make_expert(const Env& env);
+// `expert` names one of the task's scripted experts ("" = its default; Push-T: "feedback", the
+// default, or "planner", the waypoint planner of earlier versions); another name throws.
+std::unique_ptr<Expert> make_expert(const Env& env, const std::string& expert = "");
 std::vector<std::string> task_names();
 
 }  // namespace symflow::sims

@@ -3,6 +3,7 @@ find_package(Boost REQUIRED)  # header-only Boost.Geometry (coverage by polygon 
 list(APPEND SYMFLOW_SIMS_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/pusht_env.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/pusht_expert.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/pusht_feedback_expert.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/pusht_geometry.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/pusht_render.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/video.cc

@@ -172,4 +172,33 @@ class PushTExpert final : public Expert {
   int plans_ = 0;
 };
 
+// The feedback expert (sims/pusht_feedback_expert.cc): every action is a function of the
+// current state (agent position and velocity, block pose) alone, with no plan, counter or seeded
+// draw, so what it does is predictable from what a policy observes. Its variety comes from the
+// initial states and, in collection, from noise injected into the executed actions
+// (fm::CollectOptions::action_noise). The default Push-T expert.
+class PushTFeedbackExpert final : public Expert {
+ public:
+  struct Options {
+    double angle_tol = 0.02;       // rad: rotation pushes while |θ error| is above this
+    double pos_tol = 0.6;          // px: translation pushes while an axis error is above this
+    double turn_slack = 3.0;       // a translation in progress goes on while |θ error| is under
+                                   // turn_slack * angle_tol
+    double drift_tol = 15.0;       // px: local y error a rotation push may leave
+    double standoff = 12.0;        // px: start of a push, behind the contact point
+    double corridor = 2.5;         // px: lateral tolerance of the agent on a push line
+    double max_push = 30.0;        // px: cap of a rotation push's remaining length
+    double circle_radius = 112.0;  // px: entry points of the push lines, from the CoG
+    double orbit_clearance = 27.0;  // px: agent centre to the block's outline when going round
+    double orbit_step = 30.0;       // px: target lead along the outline
+  };
+  PushTFeedbackExpert() : PushTFeedbackExpert(Options()) {}
+  explicit PushTFeedbackExpert(Options opt) : opt_(opt) {}
+  void reset(const Env& env, uint64_t seed) override;  // checks the env; no state to reset
+  void act(const Env& env, double* action) override;
+
+ private:
+  Options opt_;
+};
+
 }  // namespace symflow::sims

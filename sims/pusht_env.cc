@@ -292,10 +292,14 @@ std::unique_ptr<Env> make_pusht_env(const std::string& variant) {
                               "' (variants: default, keypoints)");
 }
 
-std::unique_ptr<Expert> make_pusht_expert(const Env& env) {
+std::unique_ptr<Expert> make_pusht_expert(const Env& env, const std::string& expert) {
   if (!dynamic_cast<const PushTEnv*>(&env))
     throw std::invalid_argument("make_pusht_expert: the environment is not a PushTEnv");
-  return std::make_unique<PushTExpert>();
+  if (expert.empty() || expert == "default" || expert == "feedback")
+    return std::make_unique<PushTFeedbackExpert>();
+  if (expert == "planner") return std::make_unique<PushTExpert>();
+  throw std::invalid_argument("unknown expert '" + expert +
+                              "' for task 'pusht' (expected feedback or planner)");
 }
 
 }  // namespace symflow::sims

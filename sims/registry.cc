@@ -29,12 +29,17 @@ std::unique_ptr<Env> make_env(const std::string& task, [[maybe_unused]] const st
   throw std::invalid_argument("unknown or unavailable task '" + task + "' (tasks: " + known + ")");
 }
 
-std::unique_ptr<Expert> make_expert(const Env& env) {
+std::unique_ptr<Expert> make_expert(const Env& env, const std::string& expert) {
 #ifdef SYMFLOW_HAVE_PUSHT
-  if (env.task() == "pusht") return make_pusht_expert(env);
+  if (env.task() == "pusht") return make_pusht_expert(env, expert);
 #endif
 #ifdef SYMFLOW_HAVE_MOBILE
-  if (env.task() != "pusht") return make_mobile_expert(env);
+  if (env.task() != "pusht") {
+    if (!expert.empty() && expert != "default")
+      throw std::invalid_argument("unknown expert '" + expert + "' for task '" + env.task() +
+                                  "' (it has one scripted expert: leave the name empty)");
+    return make_mobile_expert(env);
+  }
 #endif
   throw std::invalid_argument("no scripted expert for task '" + env.task() + "'");
 }

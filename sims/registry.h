@@ -10,7 +10,7 @@ namespace symflow::sims {
 
 // Push-T (sims/pusht*.cc). variant: "" or "default" (state obs), "keypoints".
 std::unique_ptr<Env> make_pusht_env(const std::string& variant);
-std::unique_ptr<Expert> make_pusht_expert(const Env& env);
+std::unique_ptr<Expert> make_pusht_expert(const Env& env, const std::string& expert);
 
 // The bimanual mobile manipulator (sims/mobile/*.cc). task: reach, box_lift, cabinet_open,
 // can_in_bowl; variant "" = the task's default, or "narrow" / "wide" where the task has them.

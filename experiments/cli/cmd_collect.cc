@@ -10,7 +10,8 @@
 namespace {
 
 struct CollectArgs {
-  std::string task, variant, config = "e", out;
+  std::string task, variant, config = "e", out, expert;
+  double action_noise = 0.0;
   int episodes = 100;
   uint64_t seed = 0;
   int threads = 2;
@@ -28,6 +29,12 @@ symflow::cli::Register reg("collect", [](CLI::App& app) {
   cmd->add_option("--episodes", args->episodes, "Number of episodes")->check(CLI::PositiveNumber);
   cmd->add_option("--seed", args->seed, "Seed of episode 0 (episode i uses seed + i)");
   cmd->add_option("--threads", args->threads, "OpenMP threads")->check(CLI::PositiveNumber);
+  cmd->add_option("--expert", args->expert,
+                  "Scripted expert (default: the task's; pusht: feedback or planner)");
+  cmd->add_option("--action-noise", args->action_noise,
+                  "DART noise: std-dev added to every executed action component (action units; "
+                  "the file records the expert's own actions)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--successful-only", args->successful_only, "Drop the expert's failed episodes");
   cmd->add_option("--out", args->out, "Output HDF5 file")->required();
   cmd->callback([args] {
@@ -38,6 +45,8 @@ symflow::cli::Register reg("collect", [](CLI::App& app) {
     o.configs = fm::parse_config_set(args->config);
     o.threads = args->threads;
     o.successful_only = args->successful_only;
+    o.expert = args->expert;
+    o.action_noise = args->action_noise;
     fm::CollectResult r;
     if (args->task == "toy_reach") {
       fm::ToyReachEnv env;

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <limits>
@@ -14,6 +16,7 @@
 #include "flowmatch/normalizer.h"
 #include "flowmatch/toy_env.h"
 #include "flowmatch/windows.h"
+#include "sims/env.h"
 #include "tests/support/scratch.h"
 
 namespace fm = symflow::fm;
@@ -231,6 +234,63 @@ TEST(Collect, MirroredEpisodeStartsInTheMirrorImage) {
   b.observe(ob);
   a.obs_reflection().apply(oa, ra);
   for (int i = 0; i < 4; ++i) EXPECT_EQ(ra[i], ob[i]);
+}
+
+// DART noise: the env executes perturbed actions, the file records the expert's; the noise of
+// a g_r episode is the reflection of its e twin's, so the twins stay mirror images (Push-T's
+// feedback expert is deterministic, so any difference would be the noise's).
+TEST(Collect, ActionNoiseIsRecordedCleanAndMirrored) {
+  auto env = symflow::sims::make_env("pusht");
+  const fm::ExpertFactory expert = [](const symflow::sims::Env& e) {
+    return symflow::sims::make_expert(e);
+  };
+  fm::CollectOptions o;
+  o.episodes = 1;
+  o.seed = 4;
+  o.threads = 1;
+  const fm::DemoDataset clean = fm::collect(*env, expert, o);
+  o.action_noise = 3.0;
+  const fm::DemoDataset noisy = fm::collect(*env, expert, o);
+  o.configs = fm::ConfigSet::kGr;
+  const fm::DemoDataset mirrored = fm::collect(*env, expert, o);
+  const auto& c = clean.episodes[0];
+  const auto& n = noisy.episodes[0];
+  const auto& m = mirrored.episodes[0];
+  const int d_obs = env->obs_dim(), d_act = env->act_dim();
+  // The same start and the same first (recorded, noise-free) action; then other states.
+  for (int j = 0; j < d_obs; ++j) EXPECT_EQ(c.obs[j], n.obs[j]);
+  for (int j = 0; j < d_act; ++j) EXPECT_EQ(c.actions[j], n.actions[j]);
+  double moved = 0;
+  for (int j = 0; j < 2; ++j)  // the agent, one step later
+    moved = std::max(moved, double(std::abs(c.obs[d_obs + j] - n.obs[d_obs + j])));
+  EXPECT_GT(moved, 0.01);
+  // The g_r twin: the reflection of every observation and action of the e episode.
+  const int horizon = std::min({n.length, m.length, 100});
+  ASSERT_GT(horizon, 20);
+  const eq::SignedPerm ro = env->obs_reflection(), ra = env->act_reflection();
+  double worst = 0;
+  for (int t = 0; t < horizon; ++t) {
+    std::vector<double> x(n.obs.begin() + t * d_obs, n.obs.begin() + (t + 1) * d_obs), rx(d_obs);
+    ro.apply(x.data(), rx.data());
+    for (int j = 0; j < d_obs; ++j) worst = std::max(worst, std::abs(rx[j] - m.obs[t * d_obs + j]));
+    std::vector<double> a(n.actions.begin() + t * d_act, n.actions.begin() + (t + 1) * d_act),
+        rxa(d_act);
+    ra.apply(a.data(), rxa.data());
+    for (int j = 0; j < d_act; ++j)
+      worst = std::max(worst, std::abs(rxa[j] - m.actions[t * d_act + j]));
+  }
+  EXPECT_LT(worst, 0.5);  // px; float rounding only (an unmirrored noise is off by pixels)
+  // Threads do not change a noisy collection either.
+  o.configs = fm::ConfigSet::kBoth;
+  o.episodes = 4;
+  const fm::DemoDataset one = fm::collect(*env, expert, o);
+  o.threads = 2;
+  expect_same(one, fm::collect(*env, expert, o));
+  // A negative or non-finite level is refused.
+  for (double bad : {-1.0, std::numeric_limits<double>::quiet_NaN()}) {
+    o.action_noise = bad;
+    EXPECT_THROW(fm::collect(*env, expert, o), std::invalid_argument);
+  }
 }
 
 // Random signed permutations with cycles of length 1..3 and random signs, including cycles whose

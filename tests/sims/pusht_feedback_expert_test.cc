@@ -1,0 +1,152 @@
+// The Push-T feedback expert: success, mirror equivariance, and that its action is a function of
+// the state alone (the property the planner expert lacks).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "sims/pusht.h"
+
+namespace symflow::sims {
+namespace {
+
+
+// Runs one episode of the feedback expert; returns the number of steps, sets *success.
+int run_episode(uint64_t seed, MirrorSide cfg, bool* success) {
+  PushTEnv env(false);
+  env.reset(seed, cfg);
+  PushTFeedbackExpert expert;
+  expert.reset(env, seed);
+  StepResult r;
+  do {
+    double a[2];
+    expert.act(env, a);
+    r = env.step(a);
+  } while (!r.done);
+  *success = r.success;
+  return env.steps();
+}
+
+TEST(PushTFeedbackExpert, SucceedsOnAHandfulOfSeeds) {
+  for (const MirrorSide cfg : {MirrorSide::kE, MirrorSide::kGr})
+    for (uint64_t seed = 100; seed < 110; ++seed) {
+      bool ok = false;
+      run_episode(seed, cfg, &ok);
+      EXPECT_TRUE(ok) << config_name(cfg) << " seed " << seed;
+    }
+}
+
+TEST(PushTFeedbackExpert, IsMirrorEquivariant) {
+  // Closed loop in both worlds: the g_r expert's action is the reflection of the e expert's.
+  const auto ra = PushTEnv(false).act_reflection();
+  double worst = 0;
+  for (uint64_t seed = 30; seed < 36; ++seed) {
+    PushTEnv e(false), g(false);
+    e.reset(seed, MirrorSide::kE);
+    g.reset(seed, MirrorSide::kGr);
+    PushTFeedbackExpert xe, xg;
+    xe.reset(e, seed);
+    xg.reset(g, seed);
+    for (int t = 0; t < 100; ++t) {
+      double a[2], b[2], rb[2];
+      xe.act(e, a);
+      xg.act(g, b);
+      ra.apply(a, rb);
+      worst = std::max(worst, std::hypot(b[0] - rb[0], b[1] - rb[1]));
+      if (e.step(a).done || g.step(b).done) break;
+    }
+  }
+  EXPECT_LT(worst, 0.5);
+}
+
+TEST(PushTFeedbackExpert, ActionIsAFunctionOfTheState) {
+  // Restoring an earlier state into a fresh env (and a fresh expert) gives the same action as
+  // the live expert gave there: nothing but the state decides. The planner expert fails this.
+  PushTEnv live(false);
+  live.reset(5, MirrorSide::kE);
+  PushTFeedbackExpert expert;
+  expert.reset(live, 5);
+  PushTEnv other(false);
+  other.reset(6, MirrorSide::kE);
+  int compared = 0;
+  for (int t = 0; t < 150; ++t) {
+    const auto snap = live.snapshot();
+    double a[2];
+    expert.act(live, a);
+    other.restore(snap);
+    PushTFeedbackExpert fresh;
+    fresh.reset(other, 999);
+    double b[2];
+    fresh.act(other, b);
+    ASSERT_EQ(a[0], b[0]) << "step " << t;
+    ASSERT_EQ(a[1], b[1]) << "step " << t;
+    ++compared;
+    if (live.step(a).done) break;
+  }
+  EXPECT_GT(compared, 20);
+
+  // The planner expert keeps a plan: a fresh one at the same state acts differently somewhere.
+  live.reset(5, MirrorSide::kE);
+  PushTExpert planner;
+  planner.reset(live, 5);
+  bool differs = false;
+  for (int t = 0; t < 150 && !differs; ++t) {
+    const auto snap = live.snapshot();
+    double a[2];
+    planner.act(live, a);
+    other.restore(snap);
+    PushTExpert fresh;
+    fresh.reset(other, 5);
+    double b[2];
+    fresh.act(other, b);
+    differs = a[0] != b[0] || a[1] != b[1];
+    if (live.step(a).done) break;
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(PushTFeedbackExpert, IsTheDefaultAndThePlannerIsNamed) {
+  PushTEnv env(false);
+  EXPECT_NE(dynamic_cast<PushTFeedbackExpert*>(make_expert(env).get()), nullptr);
+  EXPECT_NE(dynamic_cast<PushTFeedbackExpert*>(make_expert(env, "feedback").get()), nullptr);
+  EXPECT_NE(dynamic_cast<PushTExpert*>(make_expert(env, "planner").get()), nullptr);
+  try {
+    make_expert(env, "oracle");
+    FAIL() << "an unknown expert name was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'oracle'"), std::string::npos) << e.what();
+  }
+}
+
+// Disabled by default (run with --gtest_also_run_disabled_tests): the success rate over many
+// seeds in e and g_r (SYMFLOW_EXPERT_SEEDS, default 100), as docs/pusht.md reports it.
+TEST(PushTFeedbackExpert, DISABLED_SuccessRateOverManySeeds) {
+  const char* n_env = std::getenv("SYMFLOW_EXPERT_SEEDS");
+  const int n = n_env ? std::atoi(n_env) : 100;
+  for (const MirrorSide cfg : {MirrorSide::kE, MirrorSide::kGr}) {
+    int ok_count = 0;
+    std::vector<int> lengths;
+    std::string failed;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int seed = 0; seed < n; ++seed) {
+      bool ok = false;
+      lengths.push_back(run_episode(uint64_t(seed), cfg, &ok));
+      ok_count += ok;
+      if (!ok) failed += " " + std::to_string(seed);
+    }
+    const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::sort(lengths.begin(), lengths.end());
+    std::printf("pusht feedback expert %s: %d/%d success, median %d steps, %.2f ms per episode\n",
+                config_name(cfg), ok_count, n, lengths[lengths.size() / 2], 1e3 * sec / n);
+    if (!failed.empty()) std::printf("  failed seeds:%s\n", failed.c_str());
+    EXPECT_GE(ok_count, 0.98 * n);
+  }
+}
+
+}  // namespace
+}  // namespace symflow::sims
