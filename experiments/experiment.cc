@@ -45,7 +45,7 @@ Budget Budget::named(const std::string& name) {
     b.pusht.action_noise = 0.0;
     // A 4 x 512 MLP (the 3 x 128 of the other tasks scores 0.20 on Push-T, docs/pusht.md);
     // equivnet as the equivariant MLP, at the cost of a plain one (the C2 average runs twice).
-    b.pusht.train = {{"width", 512}, {"depth", 4}, {"steps", 15000}, {"batch_size", 256},
+    b.pusht.train = {{"width", 512}, {"depth", 4}, {"steps", 20000}, {"batch_size", 256},
                      {"equivnet_arch", "emlp"}};
   } else if (name == "paper") {
     // The paper's protocol: 3 seeds, 50 rollouts in e and 50 in g_r per seed.

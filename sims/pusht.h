@@ -16,6 +16,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -70,6 +71,15 @@ inline double coverage(const Pose& block) { return overlap(block, goal_pose()); 
 double distance_to_t(const Pose& p, double u, double v);
 // Distance from the segment (u0, v0)-(u1, v1) to the T at pose p (0 if it crosses the T).
 double segment_distance_to_t(const Pose& p, double u0, double v0, double u1, double v1);
+// An angle wrapped to (-π, π].
+inline double wrap_angle(double a) {
+  a = std::fmod(a + kPi, 2 * kPi);
+  if (a <= 0) a += 2 * kPi;
+  return a - kPi;
+}
+// Rotation of the block per px pushed on the bar at x = ±45 from its CoG (the experts' estimate:
+// 0.597 * 45 / 3000 rad).
+constexpr double kRotationPerPx = 0.009;
 // Mirror of a pose under g_r: (u, v, θ) -> (-v, -u, π/2 - θ).
 inline Pose mirror(const Pose& p) { return {-p.v, -p.u, kPi / 2 - p.theta}; }
 }  // namespace pusht

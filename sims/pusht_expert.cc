@@ -27,19 +27,12 @@ using namespace pusht;
 
 namespace {
 
-double wrap(double a) {  // to (-π, π]
-  a = std::fmod(a + kPi, 2 * kPi);
-  if (a <= 0) a += 2 * kPi;
-  return a - kPi;
-}
-
 struct Push {
   double a0[2];   // agent centre at first contact, local px
   double dir[2];  // push direction, local
   double dist;    // agent travel past first contact, px
 };
 
-constexpr double kRateRot = 0.009;  // rad per px pushed at x = ±45 (0.597 * 45 / 3000)
 
 }  // namespace
 
@@ -82,7 +75,7 @@ void PushTExpert::plan(const PushTEnv& env) {
   const double gc = std::cos(kGoalTheta), gs = std::sin(kGoalTheta);
   const double ep_w[2] = {-gs * kCogY - cog[0], gc * kCogY - cog[1]};  // goal CoG - CoG
   const double el[2] = {c * ep_w[0] + s * ep_w[1], -s * ep_w[0] + c * ep_w[1]};
-  const double eth = wrap(kGoalTheta - pose.theta);
+  const double eth = wrap_angle(kGoalTheta - pose.theta);
   const double n = opt_.noise;
 
   // Candidate pushes; the agent position in the local frame for the nearest-face tie break.
@@ -104,7 +97,7 @@ void PushTExpert::plan(const PushTEnv& env) {
     }
     push = use_bottom ? bottom : shoulder;
     const double frac = 1.0 - 0.15 * n * uniform();
-    push.dist = std::min(std::abs(eth) / kRateRot * frac, 60.0);
+    push.dist = std::min(std::abs(eth) / kRotationPerPx * frac, 60.0);
   } else {
     uniform();  // keep the stream aligned between plan kinds
     // Through the CoG along the axis with the larger error. The side contact sits 0.5 px above
@@ -172,7 +165,7 @@ void PushTExpert::build_route(const Pose& pose, const std::array<double, 2>& cog
     const double dx = p[0] - cog[0], dy = p[1] - cog[1];
     double phi = std::atan2(dy, dx);
     const double phi1 = std::atan2(a.w[1] - cog[1], a.w[0] - cog[0]);
-    const double dphi = wrap(phi1 - phi);
+    const double dphi = wrap_angle(phi1 - phi);
     // PD tracking of a target moving at angular speed Ω shrinks the circle by ω²/(ω²+Ω²),
     // ω = sqrt(kp) = 10 rad/s: command a larger radius.
     const double om = a.arc_step / (kSubsteps * kDt);

@@ -39,13 +39,6 @@ using namespace pusht;
 
 namespace {
 
-double wrap(double a) {  // to (-π, π]
-  a = std::fmod(a + kPi, 2 * kPi);
-  if (a <= 0) a += 2 * kPi;
-  return a - kPi;
-}
-
-constexpr double kRateRot = 0.009;  // rad per px pushed at x = ±45 (0.597 * 45 / 3000)
 
 struct Push {
   double a0[2];   // agent centre at contact, local px
@@ -92,7 +85,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
   to_local_vec(-gs * kCogY - cog[0], gc * kCogY - cog[1], el);
   to_local_vec(agent[0] - cog[0], agent[1] - cog[1], pl);
   to_local_vec(vel[0], vel[1], vl);
-  const double eth = wrap(kGoalTheta - pose.theta);
+  const double eth = wrap_angle(kGoalTheta - pose.theta);
 
   auto reachable = [&](const double l[2]) {
     double w[2];
@@ -107,7 +100,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
 
   // ---- candidates ----
   const double side = eth > 0 ? 1.0 : -1.0;  // +: counter-clockwise
-  const double rot_dist = std::min(std::abs(eth) / kRateRot, opt_.max_push);
+  const double rot_dist = std::min(std::abs(eth) / kRotationPerPx, opt_.max_push);
   const Push bottom{{45 * side, -60}, {0, 1}, rot_dist};
   const Push shoulder{{-45 * side, 0}, {0, -1}, rot_dist};
   const double sx = el[0] > 0 ? 1.0 : -1.0;
@@ -225,7 +218,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
       // Around the block, following its outline at a clearance, the shorter way round unless
       // that way is walled off (the block near a wall) and the other is not.
       double phi = std::atan2(pl[1], pl[0]);
-      double dphi = wrap(std::atan2(w[1], w[0]) - phi);
+      double dphi = wrap_angle(std::atan2(w[1], w[0]) - phi);
       // A way round is walled off where the agent cannot pass between the block and a wall:
       // at some angle on the way, the nearest point clear of the block lies outside its reach.
       auto arc_leaves_field = [&](double delta) {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -64,49 +65,46 @@ TEST(PushTFeedbackExpert, IsMirrorEquivariant) {
   EXPECT_LT(worst, 0.5);
 }
 
-TEST(PushTFeedbackExpert, ActionIsAFunctionOfTheState) {
-  // Restoring an earlier state into a fresh env (and a fresh expert) gives the same action as
-  // the live expert gave there: nothing but the state decides. The planner expert fails this.
-  PushTEnv live(false);
+// Plays an episode of seed 5 with `make()`'s expert and, at every step, asks a fresh expert
+// (seeded `fresh_seed`) on a copy restored from the live state. Returns the number of steps
+// compared before the first differing action (all of them if none differs); *differs says
+// whether one did.
+template <class MakeExpert>
+int steps_until_fresh_expert_differs(MakeExpert make, uint64_t fresh_seed, bool* differs) {
+  PushTEnv live(false), other(false);
   live.reset(5, MirrorSide::kE);
-  PushTFeedbackExpert expert;
-  expert.reset(live, 5);
-  PushTEnv other(false);
   other.reset(6, MirrorSide::kE);
-  int compared = 0;
-  for (int t = 0; t < 150; ++t) {
+  auto expert = make();
+  expert->reset(live, 5);
+  *differs = false;
+  int t = 0;
+  for (; t < 150; ++t) {
     const auto snap = live.snapshot();
-    double a[2];
-    expert.act(live, a);
+    double a[2], b[2];
+    expert->act(live, a);
     other.restore(snap);
-    PushTFeedbackExpert fresh;
-    fresh.reset(other, 999);
-    double b[2];
-    fresh.act(other, b);
-    ASSERT_EQ(a[0], b[0]) << "step " << t;
-    ASSERT_EQ(a[1], b[1]) << "step " << t;
-    ++compared;
+    auto fresh = make();
+    fresh->reset(other, fresh_seed);
+    fresh->act(other, b);
+    if (a[0] != b[0] || a[1] != b[1]) {
+      *differs = true;
+      break;
+    }
     if (live.step(a).done) break;
   }
-  EXPECT_GT(compared, 20);
+  return t;
+}
 
-  // The planner expert keeps a plan: a fresh one at the same state acts differently somewhere.
-  live.reset(5, MirrorSide::kE);
-  PushTExpert planner;
-  planner.reset(live, 5);
-  bool differs = false;
-  for (int t = 0; t < 150 && !differs; ++t) {
-    const auto snap = live.snapshot();
-    double a[2];
-    planner.act(live, a);
-    other.restore(snap);
-    PushTExpert fresh;
-    fresh.reset(other, 5);
-    double b[2];
-    fresh.act(other, b);
-    differs = a[0] != b[0] || a[1] != b[1];
-    if (live.step(a).done) break;
-  }
+TEST(PushTFeedbackExpert, ActionIsAFunctionOfTheState) {
+  // A fresh expert at a restored earlier state acts bit for bit like the live one: nothing but
+  // the state decides (over a whole episode).
+  bool differs = true;
+  const int steps = steps_until_fresh_expert_differs(
+      [] { return std::make_unique<PushTFeedbackExpert>(); }, 999, &differs);
+  EXPECT_FALSE(differs) << "at step " << steps;
+  EXPECT_GT(steps, 20);
+  // The planner keeps a plan: a fresh one at the same state acts otherwise somewhere.
+  steps_until_fresh_expert_differs([] { return std::make_unique<PushTExpert>(); }, 5, &differs);
   EXPECT_TRUE(differs);
 }
 
