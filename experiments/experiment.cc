@@ -57,10 +57,11 @@ Budget Budget::named(const std::string& name) {
     b.pusht.demos = 1000;
     b.pusht.demo_counts = {100, 250, 500, 1000};
     b.pusht.action_noise = 0.0;
+    // The quick recipe trained three times as long (exactly the measured run, docs/pusht.md).
     b.pusht.train = {{"width", 512},          {"depth", 4},
-                     {"steps", 60000},        {"batch_size", 256},
-                     {"equivnet_arch", "emlp"}, {"val_every", 5000},
-                     {"checkpoint_every", 10000}};
+                     {"time_dim", 32},        {"steps", 60000},
+                     {"batch_size", 256},     {"equivnet_arch", "emlp"},
+                     {"val_every", 5000},     {"checkpoint_every", 10000}};
   } else {
     throw std::invalid_argument("unknown budget '" + name + "': expected smoke, quick or paper");
   }

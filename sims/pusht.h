@@ -143,7 +143,8 @@ class PushTEnv final : public Env {
   bool draw_trail_ = true;
 };
 
-// The scripted expert (sims/pusht_expert.cc): a phase machine over pushes in the block's frame.
+// The planner expert (sims/pusht_expert.cc; make_expert(env, "planner")): a phase machine over
+// pushes in the block's frame, with a plan, counters and seeded draws the policy never sees.
 class PushTExpert final : public Expert {
  public:
   struct Options {
