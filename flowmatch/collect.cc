@@ -61,12 +61,11 @@ Episode run_episode(sims::Env& env, sims::Expert& expert, uint64_t seed, sims::M
     const double* to_execute = act.data();
     if (action_noise > 0) {
       for (int j = 0; j < d_act; ++j) noise[j] = action_noise * standard_normal(rng);
-      if (config == sims::MirrorSide::kGr) {
-        std::vector<double> mirrored(d_act);
-        reflect.apply(noise.data(), mirrored.data());
-        noise = mirrored;
-      }
-      for (int j = 0; j < d_act; ++j) executed[j] = act[j] + noise[j];
+      if (config == sims::MirrorSide::kGr)
+        reflect.apply(noise.data(), executed.data());  // the e twin's noise, reflected
+      else
+        executed = noise;
+      for (int j = 0; j < d_act; ++j) executed[j] += act[j];
       to_execute = executed.data();
     }
     sims::StepResult r = env.step(to_execute);

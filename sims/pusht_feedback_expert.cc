@@ -87,11 +87,15 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
   to_local_vec(vel[0], vel[1], vl);
   const double eth = wrap_angle(kGoalTheta - pose.theta);
 
-  auto reachable = [&](const double l[2]) {
+  // Whether a world point is within the agent's reach, `margin` px inside the action limit.
+  auto in_reach = [](const double w[2], double margin = 0.0) {
+    const double lim = kActionLimit - margin;
+    return std::abs(w[0]) <= lim && std::abs(w[1]) <= lim;
+  };
+  auto reachable = [&](const double l[2]) {  // the same for a local point, 1 px inside
     double w[2];
     to_world(l, w);
-    const double lim = kActionLimit - 1.0;
-    return std::abs(w[0]) <= lim && std::abs(w[1]) <= lim;
+    return in_reach(w, 1.0);
   };
   auto standoff_point = [&](const Push& p, double out[2]) {
     out[0] = p.a0[0] - p.dir[0] * opt_.standoff;
@@ -112,10 +116,10 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
   const bool rotate = std::abs(eth) > opt_.angle_tol;
   // In a push's corridor: behind its contact point within the standoff, on its line. A rotation
   // push in contact may slide along the bar (the contact point moves as the block turns).
+  auto is_rotation = [&](const Push* p) { return p == &bottom || p == &shoulder; };
   auto in_corridor = [&](const Push& p) {
     const LineCoords lc = line_coords(p, pl);
-    const bool rotation = &p == &bottom || &p == &shoulder;
-    const double tol = rotation && lc.s > -3.0 ? 15.0 : opt_.corridor;
+    const double tol = is_rotation(&p) && lc.s > -3.0 ? 15.0 : opt_.corridor;
     return lc.s > -(opt_.standoff + 4.0) && lc.s < 3.0 && std::abs(lc.h) < tol;
   };
 
@@ -155,10 +159,8 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
       order = {rot_first, rot_second, t_first, t_second};
     else
       order = {t_first, t_second, rot_first, rot_second};
-    const bool turn_needed = std::abs(eth) > opt_.angle_tol;
     for (const Push* p : order) {
-      const bool is_rot = p == &bottom || p == &shoulder;
-      if (is_rot ? !turn_needed : p->dist <= opt_.pos_tol) continue;
+      if (is_rotation(p) ? !rotate : p->dist <= opt_.pos_tol) continue;
       double q[2];
       standoff_point(*p, q);
       if (reachable(q)) {
@@ -179,6 +181,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
   const double clear = kAgentRadius + 4.0;
   double qw[2], pw[2] = {agent[0], agent[1]};
   to_world(q, qw);
+  const double agent_clearance = distance_to_t(pose, agent[0], agent[1]);  // 0 inside the T
   if (in_corridor(push) && std::abs(vh) < 30.0) {
     // Push: the contact point advanced by the remaining length, on the push line.
     target[0] = push.a0[0] + push.dir[0] * push.dist;
@@ -187,7 +190,8 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
     // On the push line behind the contact (possibly sliding along a face): to the standoff.
     target[0] = q[0];
     target[1] = q[1];
-  } else if (distance_to_t(pose, agent[0], agent[1]) < kAgentRadius + 3.0) {
+  } else if (agent_clearance < kAgentRadius + 3.0) {
+    // Touching the block outside the corridor: back off radially.
     const double r = std::max(std::hypot(pl[0], pl[1]), 1e-9);
     target[0] = pl[0] + pl[0] / r * 15.0;
     target[1] = pl[1] + pl[1] / r * 15.0;
@@ -196,7 +200,8 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
     target[0] = q[0];
     target[1] = q[1];
   } else {
-    // Around the travel circle, the shorter way, towards the push line's entry point.
+    // To the push line's entry point on the travel circle if the way there is clear, else
+    // around the block towards it.
     const double b = push.a0[0] * push.dir[0] + push.a0[1] * push.dir[1];
     const double cc = push.a0[0] * push.a0[0] + push.a0[1] * push.a0[1] -
                       opt_.circle_radius * opt_.circle_radius;
@@ -207,8 +212,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
       w[0] = push.a0[0] - push.dir[0] * t;
       w[1] = push.a0[1] - push.dir[1] * t;
       to_world(w, ww);
-      if (t <= opt_.standoff || (std::abs(ww[0]) <= kActionLimit && std::abs(ww[1]) <= kActionLimit))
-        break;
+      if (t <= opt_.standoff || in_reach(ww)) break;
       t = std::max(opt_.standoff, t - 4.0);
     }
     if (segment_distance_to_t(pose, pw[0], pw[1], ww[0], ww[1]) >= clear) {
@@ -231,7 +235,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
             double wpt[2];
             to_world(l, wpt);
             if (distance_to_t(pose, wpt[0], wpt[1]) < kAgentRadius + 3.0) continue;
-            passable = std::abs(wpt[0]) <= kActionLimit && std::abs(wpt[1]) <= kActionLimit;
+            passable = in_reach(wpt);
             break;
           }
           if (!passable) return true;
@@ -242,7 +246,6 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
       if (arc_leaves_field(dphi) && !arc_leaves_field(other)) dphi = other;
       const double sign = dphi > 0 ? 1.0 : -1.0;
       // Outward normal of the outline at the agent: the gradient of the distance (world).
-      const double d = distance_to_t(pose, agent[0], agent[1]);
       constexpr double e = 0.5;
       double n[2] = {distance_to_t(pose, agent[0] + e, agent[1]) -
                          distance_to_t(pose, agent[0] - e, agent[1]),
@@ -258,7 +261,7 @@ void PushTFeedbackExpert::act(const Env& env_base, double* action) {
         n[1] = (pw[1] - cog[1]) / r;
       }
       const double tang[2] = {-n[1] * sign, n[0] * sign};
-      const double radial = opt_.orbit_clearance - d;
+      const double radial = opt_.orbit_clearance - agent_clearance;
       double tw0[2] = {agent[0] + opt_.orbit_step * tang[0] + radial * n[0],
                        agent[1] + opt_.orbit_step * tang[1] + radial * n[1]};
       to_local_vec(tw0[0] - cog[0], tw0[1] - cog[1], target);
