@@ -23,6 +23,12 @@ endif()
 # -O3 for Release; never -ffast-math (it breaks NaN checks and GELU gradients).
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 add_compile_options(-Wall -Wextra)
+# No floating-point traps: nothing here reads or enables the FP exception flags, and with GCC's
+# default -ftrapping-math a select such as `x == x ? y : x` counts as control flow that may trap,
+# so no loop over the float activations of autodiff/act_math.h vectorised (GCC 12: SiLU, both
+# GELUs, Mish, exp, tanh, erf all scalar). The values are unchanged: this allows if-conversion,
+# not reassociation or contraction (Clang's default already).
+add_compile_options(-fno-trapping-math)
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   # Clang reports every `#pragma omp simd` loop it leaves scalar (under the sanitizers, all of
   # ops_attention.cc's): a missed optimisation, not a defect of the code.

@@ -49,6 +49,7 @@ inline Tape<T>& tape_of(Var<T> x, const char* who) {
 SYMFLOW_AD_BACKWARD(bw_matmul);
 SYMFLOW_AD_BACKWARD(bw_bmm);
 SYMFLOW_AD_BACKWARD(bw_linear);
+SYMFLOW_AD_BACKWARD(bw_c2_linear);
 SYMFLOW_AD_BACKWARD(bw_binary);     // add, sub, mul, div
 SYMFLOW_AD_BACKWARD(bw_broadcast);  // add_row, mul_row, add_col, mul_col
 SYMFLOW_AD_BACKWARD(bw_repeat);

@@ -30,6 +30,15 @@ Var<T> bmm(Var<T> a, Var<T> b, bool trans_a = false, bool trans_b = false);
 // layout); b (out) or an invalid Var{} for no bias. Result (N, out) or (B, T, out).
 template <class T>
 Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act = Act::kNone);
+// The equivariant linear layer of C2 in Fourier coordinates (eq::ELinear's fast path), one op:
+// x (N, n0 + n1) or (B, T, n0 + n1), W0 (m0, n0), W1 (m1, n1), b (m0) or Var{} ->
+// z = [x[:, :n0] W0^T + b | x[:, n0:] W1^T], (N, m0 + m1) or (B, T, m0 + m1): the invariant
+// block with its bias, the sign block without. With act != kNone (needs m0 == m1 = m, i.e. the
+// output is regular^m) the activation is applied in the regular basis: per copy c, with
+// t = z[:, c], s = z[:, m + c], u = (t + s)/sqrt2, w = (t - s)/sqrt2,
+// y[:, c] = (act(u) + act(w))/sqrt2, y[:, m + c] = (act(u) - act(w))/sqrt2 (eq::EPointwise).
+template <class T>
+Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act = Act::kNone);
 
 // ---- Elementwise, same shape --------------------------------------------------------------
 template <class T>

@@ -73,7 +73,7 @@ void attention_forward_bh(const T* q, const T* k, const T* v, T* o, T* P, const 
     T sum = 0;
 #pragma omp simd reduction(+ : sum)
     for (int64_t j = 0; j < Tk; ++j) {
-      p[j] = keep && !keep[i * Tk + j] ? T(0) : detail::exp_of(p[j] - mx);
+      p[j] = detail::exp_of(p[j] - mx);  // masked-out scores are -inf: exactly 0
       sum += p[j];
     }
     const T inv = T(1) / sum;
@@ -94,6 +94,141 @@ void attention_forward_bh(const T* q, const T* k, const T* v, T* o, T* P, const 
         const T* vj = v + j * ldv;
         for (int64_t e = 0; e < Dv; ++e) oi[e] += pj * vj[e];
       }
+    }
+  }
+}
+
+// Keys (forward) and values (backward) of one (batch, head) are copied transposed onto the stack,
+// (D, Tk rounded up to 16), when the head size is fixed and Tk is at most this: a row of scores
+// is then D vector multiply-adds over the keys instead of Tk dot products, each ending in a
+// horizontal sum (with head size 16 one dot product is a single vector, and the sums cost more
+// than the multiply-adds).
+constexpr int64_t kMaxTransposedKeys = 64;
+
+inline int64_t round_up16(int64_t n) { return (n + 15) & ~int64_t(15); }
+
+// a (rows, ld) -> at (D, ldt): at[d * ldt + j] = a[j * ld + d] for j < rows, zero for
+// rows <= j < ldt.
+template <class T, int D>
+void transpose_rows(const T* a, int64_t rows, int64_t ld, T* at, int64_t ldt) {
+  for (int d = 0; d < D; ++d) {
+    T* row = at + d * ldt;
+    for (int64_t j = 0; j < rows; ++j) row[j] = a[j * ld + d];
+    for (int64_t j = rows; j < ldt; ++j) row[j] = T(0);
+  }
+}
+
+// s[j] = sum_d x[d] at[d * ldt + j] for j < ldt (vectorised over j).
+template <class T, int D>
+inline void row_times_transposed(const T* x, const T* at, int64_t ldt, T* s) {
+  for (int64_t j = 0; j < ldt; ++j) s[j] = T(0);
+  for (int d = 0; d < D; ++d) {
+    const T xd = x[d];
+    const T* row = at + d * ldt;
+#pragma omp simd
+    for (int64_t j = 0; j < ldt; ++j) s[j] += xd * row[j];
+  }
+}
+
+// attention_forward_bh for fixed head sizes and Tk <= kMaxTransposedKeys: the same results up to
+// the order of each dot product's additions.
+template <class T, int DK, int DV>
+void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T* P,
+                                     const T* mask, const int32_t* keep, int64_t Tq, int64_t Tk,
+                                     int64_t ldq, int64_t ldv, T sc) {
+  const int64_t ldt = round_up16(Tk);
+  alignas(64) T kt[DK * kMaxTransposedKeys];
+  alignas(64) T s[kMaxTransposedKeys];
+  transpose_rows<T, DK>(k, Tk, ldq, kt, ldt);
+  constexpr T kNegInf = -std::numeric_limits<T>::infinity();
+  for (int64_t i = 0; i < Tq; ++i) {
+    T* p = P + i * Tk;
+    row_times_transposed<T, DK>(q + i * ldq, kt, ldt, s);
+    // S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
+    // The masks are tested outside the loops: a vectorised `keep && !keep[j]` became a masked
+    // load from keep's address even when keep is null, and a masked load from an invalid
+    // address with an all-false mask takes a microcode assist (half the kernel's time).
+    if (mask) {
+      for (int64_t j = 0; j < Tk; ++j) p[j] = s[j] * sc + mask[i * Tk + j];
+    } else {
+      for (int64_t j = 0; j < Tk; ++j) p[j] = s[j] * sc;
+    }
+    if (keep)
+      for (int64_t j = 0; j < Tk; ++j)
+        if (!keep[i * Tk + j]) p[j] = kNegInf;
+    T mx = kNegInf;
+    for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, p[j]);
+    T* oi = o + i * ldv;
+    if (mx == kNegInf) {  // nothing to attend to
+      for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
+      for (int e = 0; e < DV; ++e) oi[e] = T(0);
+      continue;
+    }
+    T sum = 0;
+#pragma omp simd reduction(+ : sum)
+    for (int64_t j = 0; j < Tk; ++j) {
+      p[j] = detail::exp_of(p[j] - mx);  // masked-out scores are -inf: exactly 0
+      sum += p[j];
+    }
+    const T inv = T(1) / sum;
+    T acc[DV] = {};
+    for (int64_t j = 0; j < Tk; ++j) {
+      const T pj = p[j] * inv;
+      p[j] = pj;
+      const T* vj = v + j * ldv;
+      #pragma omp simd
+      for (int e = 0; e < DV; ++e) acc[e] += pj * vj[e];
+    }
+    for (int e = 0; e < DV; ++e) oi[e] = acc[e];
+  }
+}
+
+// attention_backward_bh for fixed head sizes and Tk <= kMaxTransposedKeys (dP from transposed V).
+template <class T, int DK, int DV>
+void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const T* P,
+                                      const T* dO, T* dq, T* dk, T* dv, int64_t Tq, int64_t Tk,
+                                      int64_t ldq, int64_t ldv, T sc) {
+  const int64_t ldt = round_up16(Tk);
+  alignas(64) T vt[DV * kMaxTransposedKeys];
+  alignas(64) T ds[kMaxTransposedKeys];
+  transpose_rows<T, DV>(v, Tk, ldv, vt, ldt);
+  for (int64_t i = 0; i < Tq; ++i) {
+    const T* p = P + i * Tk;
+    const T* doi = dO + i * ldv;
+    // dP_ij = dO_i . v_j; dV_j += P_ij dO_i.
+    row_times_transposed<T, DV>(doi, vt, ldt, ds);
+    T dot = 0;
+#pragma omp simd reduction(+ : dot)
+    for (int64_t j = 0; j < Tk; ++j) dot += p[j] * ds[j];
+    if (dv)
+      for (int64_t j = 0; j < Tk; ++j) {
+        const T pj = p[j];
+        if (pj == T(0)) continue;
+        T* dvj = dv + j * ldv;
+        #pragma omp simd
+        for (int e = 0; e < DV; ++e) dvj[e] += pj * doi[e];
+      }
+    // dS_ij = P_ij (dP_ij - sum_l P_il dP_il), times sc for the q.k products.
+    for (int64_t j = 0; j < Tk; ++j) ds[j] = sc * p[j] * (ds[j] - dot);
+    const T* qi = q + i * ldq;
+    if (dk)  // dK_j += dS_ij q_i.
+      for (int64_t j = 0; j < Tk; ++j) {
+        const T g = ds[j];
+        if (g == T(0)) continue;
+        T* dkj = dk + j * ldq;
+        #pragma omp simd
+        for (int d = 0; d < DK; ++d) dkj[d] += g * qi[d];
+      }
+    if (dq) {  // dQ_i += sum_j dS_ij k_j.
+      T acc[DK] = {};
+      for (int64_t j = 0; j < Tk; ++j) {
+        const T g = ds[j];
+        const T* kj = k + j * ldq;
+        #pragma omp simd
+        for (int d = 0; d < DK; ++d) acc[d] += g * kj[d];
+      }
+      T* dqi = dq + i * ldq;
+      for (int d = 0; d < DK; ++d) dqi[d] += acc[d];
     }
   }
 }
@@ -227,10 +362,21 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
     for (int64_t bh = 0; bh < B * H; ++bh) {
       const int64_t b = bh / H, h = bh % H;
       const int64_t moff = batched ? b * Tq * Tk : 0;
-      attention_forward_bh<T, DK, DV>(Q + b * Tq * ldq + h * Dk, K + b * Tk * ldq + h * Dk,
-                                      V + b * Tk * ldv + h * Dv, O + b * Tq * ldv + h * Dv,
-                                      P + bh * Tq * Tk, M ? M + moff : nullptr,
-                                      keepv ? keepv + moff : nullptr, Tq, Tk, Dk, Dv, ldq, ldv, sc);
+      const T* qb = Q + b * Tq * ldq + h * Dk;
+      const T* kb = K + b * Tk * ldq + h * Dk;
+      const T* vb = V + b * Tk * ldv + h * Dv;
+      T* ob = O + b * Tq * ldv + h * Dv;
+      const T* mb = M ? M + moff : nullptr;
+      const int32_t* keepb = keepv ? keepv + moff : nullptr;
+      if constexpr (DK > 0 && DV > 0) {
+        if (Tk <= kMaxTransposedKeys) {
+          attention_forward_bh_transposed<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb,
+                                                     Tq, Tk, ldq, ldv, sc);
+          continue;
+        }
+      }
+      attention_forward_bh<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb, Tq, Tk, Dk, Dv,
+                                      ldq, ldv, sc);
     }
   };
   dispatch_head_dims(Dk, Dv, run);
@@ -283,6 +429,14 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
       const int64_t b = bh / H, h = bh % H;
       const int64_t oq = b * Tq * ldq + h * Dk, ok = b * Tk * ldq + h * Dk;
       const int64_t ov = b * Tk * ldv + h * Dv, oo = b * Tq * ldv + h * Dv;
+      if constexpr (DK > 0 && DV > 0) {
+        if (Tk <= kMaxTransposedKeys) {
+          attention_backward_bh_transposed<T, DK, DV>(
+              Q + oq, K + ok, V + ov, P + bh * Tq * Tk, dO + oo, dQ ? dQ + oq : nullptr,
+              dK ? dK + ok : nullptr, dV ? dV + ov : nullptr, Tq, Tk, ldq, ldv, sc);
+          continue;
+        }
+      }
       attention_backward_bh<T, DK, DV>(Q + oq, K + ok, V + ov, P + bh * Tq * Tk, dO + oo,
                                        dQ ? dQ + oq : nullptr, dK ? dK + ok : nullptr,
                                        dV ? dV + ov : nullptr, dSbuf + bh * Tk, Tq, Tk, Dk, Dv, ldq,

@@ -27,6 +27,8 @@ const char* op_name(Op op) {
       return "bmm";
     case Op::kLinear:
       return "linear";
+    case Op::kC2Linear:
+      return "c2_linear";
     case Op::kAdd:
       return "add";
     case Op::kSub:
@@ -432,6 +434,9 @@ void Tape<T>::run_backward_from(int32_t last) {
         break;
       case Op::kLinear:
         bw_linear(*this, n);
+        break;
+      case Op::kC2Linear:
+        bw_c2_linear(*this, n);
         break;
       case Op::kAdd:
       case Op::kSub:

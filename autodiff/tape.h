@@ -81,6 +81,7 @@ enum class Op : uint8_t {
   kMatMul,
   kBatchMatMul,
   kLinear,
+  kC2Linear,  // c2_linear: two-block linear of C2 (Fourier coordinates), optional activation
   kAdd,
   kSub,
   kMul,

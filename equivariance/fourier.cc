@@ -116,6 +116,46 @@ FourierBasis::FourierBasis(const Representation& rep) : rep_(rep) {
     }
     Pf_ = row_major_float(P_);
   }
+  if (regular_copies_ == 0) {
+    // Column c of P (to_fourier) and row r of P (from_fourier) as at most two (index, coef).
+    auto build = [&](bool from) {
+      Pairs<double> p;
+      for (int c = 0; c < n; ++c) {
+        int k = 0;
+        for (int r = 0; r < n; ++r) {
+          const double v = from ? P_(c, r) : P_(r, c);
+          if (std::abs(v) < 1e-14) continue;
+          if (++k > 2) return Pairs<double>{};
+          p.idx.push_back(r);
+          p.coef.push_back(v);
+        }
+        for (; k < 2; ++k) {  // unused slot: coefficient 0
+          p.idx.push_back(c);
+          p.coef.push_back(0.0);
+        }
+      }
+      return p;
+    };
+    Pairs<double> to = build(false), from = build(true);
+    if (!to.idx.empty() && !from.idx.empty()) {
+      pairs_to_d_ = to;
+      pairs_from_d_ = from;
+      auto to_float = [](const Pairs<double>& d) {
+        Pairs<float> f;
+        f.idx = d.idx;
+        for (double v : d.coef) f.coef.push_back(static_cast<float>(v));
+        return f;
+      };
+      pairs_to_f_ = to_float(to);
+      pairs_from_f_ = to_float(from);
+    }
+  }
+  if (regular_copies_ > 0 && mixd_.J == 2 && num_irreps() == 2) {
+    const std::vector<double>& A = mixd_.A;  // A[h * 2 + j]: regular h from Fourier j
+    const double h = std::sqrt(0.5), tol = 1e-12;
+    c2_hadamard_ = std::abs(A[0] - h) < tol && std::abs(A[2] - h) < tol &&
+                   std::abs(std::abs(A[1]) - h) < tol && std::abs(A[1] + A[3]) < tol;
+  }
   ones_.assign(n, 1);
   Fingerprint f;
   f.add("symflow-fourier-basis-v1").add(n).add(num_irreps());
@@ -141,7 +181,59 @@ const FourierBasis::Mix<double>& FourierBasis::mix<double>(bool transpose) const
   return transpose ? mixd_t_ : mixd_;
 }
 
+template <>
+const FourierBasis::Pairs<float>& FourierBasis::pairs<float>(bool from) const {
+  return from ? pairs_from_f_ : pairs_to_f_;
+}
+template <>
+const FourierBasis::Pairs<double>& FourierBasis::pairs<double>(bool from) const {
+  return from ? pairs_from_d_ : pairs_to_d_;
+}
+
 namespace {
+
+// Backward of apply_pairs: dx[b, idx[2c + s]] += coef[2c + s] dy[b, c] (rows are independent,
+// so threads never share a row of dx).
+template <class T>
+void pairs_backward(ad::Tape<T>& tape, int32_t id, const void* ctx) {
+  const auto& p = *static_cast<const FourierBasis::Pairs<T>*>(ctx);
+  const ad::Node<T>& node = tape.node(id);
+  T* dx = tape.node(node.in[0]).grad;
+  if (dx == nullptr) return;
+  const T* dy = node.grad;
+  const int64_t R = node.shape[0], n = node.shape[1];
+  const int32_t* idx = p.idx.data();
+  const T* coef = p.coef.data();
+#pragma omp parallel for schedule(static) if (R * n > 65536)
+  for (int64_t b = 0; b < R; ++b) {
+    const T* g = dy + b * n;
+    T* o = dx + b * n;
+    for (int64_t c = 0; c < n; ++c) {
+      o[idx[2 * c]] += coef[2 * c] * g[c];
+      o[idx[2 * c + 1]] += coef[2 * c + 1] * g[c];
+    }
+  }
+}
+
+// y[b, c] = coef[2c] x[b, idx[2c]] + coef[2c + 1] x[b, idx[2c + 1]], x (R, n).
+template <class T>
+ad::Var<T> apply_pairs(ad::Var<T> x, const FourierBasis::Pairs<T>& p) {
+  ad::Tape<T>& tape = *x.tape;
+  ad::Var<T> y = tape.custom({x}, x.shape(), &pairs_backward<T>, &p);
+  T* yv = tape.mutable_value(y);
+  const T* xv = x.value();
+  const int64_t R = x.shape()[0], n = x.shape()[1];
+  const int32_t* idx = p.idx.data();
+  const T* coef = p.coef.data();
+#pragma omp parallel for schedule(static) if (R * n > 65536)
+  for (int64_t b = 0; b < R; ++b) {
+    const T* in = xv + b * n;
+    T* o = yv + b * n;
+    for (int64_t c = 0; c < n; ++c)
+      o[c] = coef[2 * c] * in[idx[2 * c]] + coef[2 * c + 1] * in[idx[2 * c + 1]];
+  }
+  return y;
+}
 
 // Backward of mix: dx[b, j, :] += sum_h A[h, j] dy[b, h, :].
 template <class T>
@@ -221,6 +313,8 @@ ad::Var<T> FourierBasis::to_fourier(ad::Var<T> x) const {
     y = apply_mix(ad::gather_cols(rows, std::span<const int32_t>(hc_from_true_),
                                   std::span<const int8_t>(ones_)),
                   mix<T>(true));
+  } else if (is_pairwise()) {
+    y = apply_pairs(rows, pairs<T>(false));
   } else {
     y = ad::matmul(rows, constant_matrix<T>(*x.tape, P_, Pf_));
   }
@@ -235,6 +329,8 @@ ad::Var<T> FourierBasis::from_fourier(ad::Var<T> x) const {
   if (is_regular_multiple()) {
     y = ad::gather_cols(apply_mix(rows, mix<T>(false)), std::span<const int32_t>(true_from_hc_),
                         std::span<const int8_t>(ones_));
+  } else if (is_pairwise()) {
+    y = apply_pairs(rows, pairs<T>(true));
   } else {
     y = ad::matmul(rows, constant_matrix<T>(*x.tape, P_, Pf_), false, true);
   }

@@ -50,6 +50,11 @@ class FourierBasis {
   // True for regular^m (structured change of basis), copies() = m.
   bool is_regular_multiple() const { return regular_copies_ > 0; }
   int copies() const { return regular_copies_; }
+  // True for regular^m of C2 whose per-copy change of basis is the normalised Hadamard matrix
+  // with a positive invariant column: regular coordinates (t + s)/sqrt2 and (t - s)/sqrt2 of a
+  // copy's invariant and sign components t, s (in either order, the sign column of either sign).
+  // pointwise_in_regular_basis(x, act) is then exactly ad::c2_linear's activation.
+  bool is_c2_hadamard() const { return c2_hadamard_; }
   // 16 hex digits identifying the basis: dim, the (irrep dim, multiplicity, offset) layout and
   // the entries of P rounded to kBasisFingerprintQuantum (their positions and values). Two bases
   // with the same fingerprint give equivariant layers the same function for the same parameters.
@@ -73,6 +78,17 @@ class FourierBasis {
     int J = 0;
     std::vector<T> A;  // J x J, row-major
   };
+  // y[:, c] = coef[2c] x[:, idx[2c]] + coef[2c + 1] x[:, idx[2c + 1]]: a change of basis whose
+  // matrix has at most two non-zeros in every row and column (every signed permutation
+  // representation of C2: a swapped pair becomes (e_i +- e_j)/sqrt2, a fixed entry e_i), applied
+  // in O(R n) as one tape op instead of a dense (R, n) x (n, n) GEMM.
+  template <class T>
+  struct Pairs {
+    std::vector<int32_t> idx;
+    std::vector<T> coef;
+  };
+  // True when to_fourier / from_fourier take the Pairs path (not regular, P sparse as above).
+  bool is_pairwise() const { return !pairs_to_d_.idx.empty(); }
 
  private:
   explicit FourierBasis(const Representation& rep);
@@ -83,6 +99,7 @@ class FourierBasis {
   // Structured path (regular^m): per-copy change of basis Qr (|G| x |G|, columns in per-copy
   // isotypic order) and the permutation between the per-copy and the Fourier layouts.
   int regular_copies_ = 0;
+  bool c2_hadamard_ = false;
   Eigen::MatrixXd Qr_;
   // Layouts of a regular multiple: true regular (c |G| + h), element-major "hc" (h m + c), and
   // Fourier (m j + c, j over (irrep i, component r, copy-in-regular k)).
@@ -93,6 +110,11 @@ class FourierBasis {
   Mix<double> mixd_, mixd_t_;
   template <class T>
   const Mix<T>& mix(bool transpose) const;
+  // x P (to_fourier) and x P^T (from_fourier) when P has <= 2 non-zeros per row and column.
+  Pairs<float> pairs_to_f_, pairs_from_f_;
+  Pairs<double> pairs_to_d_, pairs_from_d_;
+  template <class T>
+  const Pairs<T>& pairs(bool from) const;
 };
 
 // True if rep is regular^m for some m (as built by multiple(regular(G), m)); sets *m.

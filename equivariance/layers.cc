@@ -65,6 +65,12 @@ ELinear<T>::ELinear(const Representation& in, const Representation& out, nn::Rng
   }
   if (options.bias && out_->multiplicity(0) > 0)
     bias_ = &this->add_param("bias", ad::Shape{out_->multiplicity(0)});
+  // C2 with both irreps on both sides: two (m_out x m_in) blocks, the invariant one first and
+  // starting at feature 0, the sign one right after it (the Fourier layout).
+  c2_ = irs.size() == 2 && blocks_.size() == 2 && blocks_[0].irrep == 0 &&
+        blocks_[1].irrep == 1 && blocks_[0].d == 1 && blocks_[0].e == 1 && blocks_[1].d == 1 &&
+        blocks_[1].e == 1 && in_->offset(1) == blocks_[0].m_in &&
+        out_->offset(1) == blocks_[0].m_out;
   who_ = "ELinear(" + in.name() + " -> " + out.name() + ")";
 }
 
@@ -73,6 +79,10 @@ ad::Var<T> ELinear<T>::forward(ad::Var<T> x) const {
   const ad::Shape shape = x.shape();
   ad::Var<T> rows = rows_of(x, in_->dim(), who_);
   ad::Tape<T>& tape = *x.tape;
+  if (c2_)
+    return unrows(ad::c2_linear(rows, tape.param(*blocks_[0].coef), tape.param(*blocks_[1].coef),
+                                bias_ ? tape.param(*bias_) : ad::Var<T>{}),
+                  shape);
   const int64_t R = rows.shape()[0];
   // Per-irrep outputs, at most one per irrep of the output: on the stack for groups of up to
   // kInline irreps (C2 has 2; no allocation per call), on the heap beyond. Nothing per call lives
@@ -172,6 +182,19 @@ Eigen::VectorXd ELinear<T>::bias_vector() const {
   return out_->P() * bf;
 }
 
+template <class T>
+ad::Var<T> ELinear<T>::forward_act(ad::Var<T> x, const EPointwise<T>& act) const {
+  if (!c2_ || act.act() == ad::Act::kNone || &act.basis() != out_.get() ||
+      !out_->is_c2_hadamard())
+    return act.forward(forward(x));
+  const ad::Shape shape = x.shape();
+  ad::Var<T> rows = rows_of(x, in_->dim(), who_);
+  ad::Tape<T>& tape = *x.tape;
+  return unrows(ad::c2_linear(rows, tape.param(*blocks_[0].coef), tape.param(*blocks_[1].coef),
+                              bias_ ? tape.param(*bias_) : ad::Var<T>{}, act.act()),
+                shape);
+}
+
 // ---- EPointwise ----------------------------------------------------------------------------
 
 template <class T>
@@ -243,8 +266,7 @@ EMLP<T>::EMLP(const Representation& in, const Representation& out, nn::Rng& rng,
 template <class T>
 ad::Var<T> EMLP<T>::forward_fourier(ad::Var<T> h) const {
   for (size_t l = 0; l < layers_.size(); ++l) {
-    h = layers_[l]->forward(h);
-    if (l + 1 < layers_.size()) h = act_->forward(h);
+    h = l + 1 < layers_.size() ? layers_[l]->forward_act(h, *act_) : layers_[l]->forward(h);
   }
   return h;
 }
@@ -378,7 +400,7 @@ ad::Var<T> ETransformerEncoder<T>::forward(ad::Var<T> x, ad::Var<T> cond) const 
   }
   for (const Layer& L : layers_) {
     h = ad::add(h, L.attn->forward(L.norm1->forward(h)));
-    h = ad::add(h, L.fc2->forward(act_->forward(L.fc1->forward(L.norm2->forward(h)))));
+    h = ad::add(h, L.fc2->forward(L.fc1->forward_act(L.norm2->forward(h), *act_)));
   }
   ad::Var<T> y = head_->forward(final_norm_->forward(h));
   return head_->out_basis().from_fourier(y);

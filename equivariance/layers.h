@@ -38,6 +38,9 @@
 
 namespace symflow::eq {
 
+template <class T>
+class EPointwise;
+
 struct ELinearOptions {
   bool bias = true;   // invariant bias on the trivial-irrep features of the output (if any)
   double gain = 1.0;  // weight entries have variance gain^2 / (3 fan_in), fan_in per irrep block
@@ -51,6 +54,11 @@ class ELinear : public nn::UnaryModule<T> {
   ELinear(const Representation& in, const Representation& out, nn::Rng& rng,
           ELinearOptions options = {});
   ad::Var<T> forward(ad::Var<T> x) const override;
+  // act.forward(forward(x)), as one op (ad::c2_linear) when the group is C2 and act acts on
+  // this layer's output basis in the Hadamard form (FourierBasis::is_c2_hadamard).
+  ad::Var<T> forward_act(ad::Var<T> x, const EPointwise<T>& act) const;
+  // Whether forward runs as one ad::c2_linear (C2, both irreps in the input and the output).
+  bool is_c2_fused() const { return c2_; }
 
   const FourierBasis& in_basis() const { return *in_; }
   const FourierBasis& out_basis() const { return *out_; }
@@ -73,6 +81,7 @@ class ELinear : public nn::UnaryModule<T> {
   std::shared_ptr<const FourierBasis> in_, out_;
   std::vector<Block> blocks_;              // irreps present in both
   ad::Param<T>* bias_ = nullptr;           // (M_0 of out)
+  bool c2_ = false;                        // see is_c2_fused()
   std::string who_;                        // for error messages
   Eigen::MatrixXd fourier_weight() const;  // out.dim x in.dim in Fourier coordinates
 
@@ -89,6 +98,8 @@ class EPointwise : public nn::UnaryModule<T> {
  public:
   EPointwise(const Representation& rep, ad::Act act);
   ad::Var<T> forward(ad::Var<T> x) const override;
+  ad::Act act() const { return act_; }
+  const FourierBasis& basis() const { return *basis_; }
 
  private:
   std::shared_ptr<const FourierBasis> basis_;

@@ -52,7 +52,9 @@ std::string format_duration(double s) {
 struct Trainer::Batch {
   int B = 0;
   std::vector<float> obs, a1, a0, k, ak, target, obs_g, ak_g;
-  std::vector<float> spare;  // a dropped row (data-parallel): observation, then 4 chunks
+  std::vector<float> spare;  // a dropped row (data-parallel): observation, then a chunk
+  std::vector<float> tmp;    // a reflected row
+  std::vector<double> u;     // the noise's uniform pairs (u1, u2) of the kept rows
 };
 
 Trainer::Trainer(const TrainConfig& config, const DemoDataset& demos, dist::Comm& comm)
@@ -143,26 +145,25 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
   b.ak.resize(size_t(R) * C);
   b.target.resize(size_t(R) * C);
   // A row outside [lo, hi) is drawn into b.spare and dropped (sized once: no allocation per step).
-  b.spare.resize(size_t(O) + 4 * size_t(C));
+  b.spare.resize(size_t(O) + size_t(C));
   float* const spare_obs = b.spare.data();
   float* const spare_a = spare_obs + O;
-  float* const spare_a0 = spare_a + C;
-  float* const spare_ak = spare_a0 + C;
-  float* const spare_target = spare_ak + C;
+  b.u.resize(size_t(R) * 2 * C);
   nn::Rng rng(mix_seed(cfg_.seed, stream, uint64_t(index)));
   const bool symaug = allow_symaug && cfg_.method == Method::kSymAug;
   const bool offline = cfg_.symaug_mode == "offline";
   const int64_t n = windows.size();
   const eq::SignedPerm obs_rep = m.obs_rep(), chunk_rep = m.chunk_rep();
-  std::vector<float> tmp(std::max(O, C));
+  b.tmp.resize(size_t(std::max(O, C)));
+  std::vector<float>& tmp = b.tmp;
+  // The draws, in the order of the stream: per row the window, the reflection, the time and the
+  // noise's uniforms. The noise itself (Box-Muller: a log, a cos and a sqrt per entry, most of
+  // this function's time) is computed after, over the kept rows in parallel, with the same values.
   for (int i = 0; i < B; ++i) {
     const bool keep = i >= lo && i < hi;
     const size_t r = keep ? size_t(i - lo) : 0;
     float* o = keep ? &b.obs[r * O] : spare_obs;
     float* a = keep ? &b.a1[r * C] : spare_a;
-    float* a0_row = keep ? &b.a0[r * C] : spare_a0;
-    float* ak_row = keep ? &b.ak[r * C] : spare_ak;
-    float* target_row = keep ? &b.target[r * C] : spare_target;
     bool flip = false;
     if (symaug && offline) {
       // The doubled data set: windows n..2n-1 are the reflected copies.
@@ -187,9 +188,27 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
     } else {
       k = float(nn::uniform01(rng));
     }
-    if (keep) b.k[r] = k;
+    if (keep) {
+      b.k[r] = k;
+      double* u = &b.u[r * 2 * C];
+      for (int c = 0; c < C; ++c) {  // as symflow::standard_normal draws them
+        u[2 * c] = 1.0 - nn::uniform01(rng);
+        u[2 * c + 1] = nn::uniform01(rng);
+      }
+    } else {
+      rng.discard(2 * uint64_t(C));
+    }
+  }
+#pragma omp parallel for schedule(static) if (int64_t(R) * C >= 4096)
+  for (int r = 0; r < R; ++r) {
+    const double* u = &b.u[size_t(r) * 2 * C];
+    const float k = b.k[r];
+    const float* a = &b.a1[size_t(r) * C];
+    float* a0_row = &b.a0[size_t(r) * C];
+    float* ak_row = &b.ak[size_t(r) * C];
+    float* target_row = &b.target[size_t(r) * C];
     for (int c = 0; c < C; ++c) {
-      const float a0 = float(nn::standard_normal(rng));
+      const float a0 = float(symflow::box_muller(u[2 * c], u[2 * c + 1]));
       a0_row[c] = a0;
       ak_row[c] = (1.0f - k) * a0 + k * a[c];
       target_row[c] = a[c] - a0;

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -79,6 +81,82 @@ TEST(GradCheck, LinearEveryActivation2DAnd3D) {
         return weighted_sum(linear(t.param(x), t.param(W), Var<double>{}, Act::kGELU));
       },
       {&x, &W}));
+}
+
+TEST(GradCheck, C2LinearEveryActivationAndItsValue) {
+  // x has n0 = 3 invariant and n1 = 4 sign columns; the output is regular^6 in Fourier
+  // coordinates (6 invariant, 6 sign) for the activations.
+  for (Act act : {Act::kNone, Act::kReLU, Act::kSiLU, Act::kGELU, Act::kGELUErf, Act::kTanh,
+                  Act::kSigmoid, Act::kMish}) {
+    for (int rank = 2; rank <= 3; ++rank) {
+      P x = make("x", rank == 2 ? Shape{5, 7} : Shape{2, 3, 7}, 60);
+      P W0 = make("W0", {6, 3}, 61), W1 = make("W1", {6, 4}, 62), b = make("b", {6}, 63);
+      GradCheckResult r = gradcheck(
+          [&](Tape<double>& t) {
+            return weighted_sum(c2_linear(t.param(x), t.param(W0), t.param(W1), t.param(b), act));
+          },
+          {&x, &W0, &W1, &b});
+      EXPECT_TRUE(r.passed()) << act_name(act) << " rank " << rank << ": " << r.summary();
+      // The value: the two linears, then the activation through the regular basis by hand.
+      Tape<double> t;
+      Var<double> xv = t.input(x.value);
+      Var<double> x2 = reshape(xv, Shape{x.value.numel() / 7, 7});
+      Var<double> z0 = linear(slice(x2, 1, 0, 3), t.param(W0), t.param(b));
+      Var<double> z1 = linear(slice(x2, 1, 3, 4), t.param(W1), Var<double>{});
+      Var<double> want = concat({z0, z1}, 1);
+      if (act != Act::kNone) {
+        const double h = std::sqrt(0.5);
+        Var<double> pu = activation(scale(add(z0, z1), h), act);
+        Var<double> pw = activation(scale(sub(z0, z1), h), act);
+        want = concat({scale(add(pu, pw), h), scale(sub(pu, pw), h)}, 1);
+      }
+      Var<double> got = c2_linear(xv, t.param(W0), t.param(W1), t.param(b), act);
+      ASSERT_EQ(got.shape().numel(), want.shape().numel());
+      EXPECT_EQ(got.shape()[got.shape().rank - 1], 12);
+      for (int64_t e = 0; e < want.shape().numel(); ++e)
+        EXPECT_NEAR(got.value()[e], want.value()[e], 1e-12) << act_name(act) << " entry " << e;
+    }
+  }
+  // No activation: the blocks may differ in size; with and without bias.
+  P x = make("x", {4, 5}, 64), W0 = make("W0", {2, 1}, 65), W1 = make("W1", {3, 4}, 66),
+    b = make("b", {2}, 67);
+  expect_pass(gradcheck(
+      [&](Tape<double>& t) {
+        return weighted_sum(c2_linear(t.param(x), t.param(W0), t.param(W1), t.param(b)));
+      },
+      {&x, &W0, &W1, &b}));
+  expect_pass(gradcheck(
+      [&](Tape<double>& t) {
+        return weighted_sum(c2_linear(t.param(x), t.param(W0), t.param(W1), Var<double>{}));
+      },
+      {&x, &W0, &W1}));
+}
+
+TEST(GradCheck, C2LinearRejectsMismatchedShapes) {
+  Tape<double> t;
+  P W0 = make("W0", {2, 3}, 70), W1 = make("W1", {3, 4}, 71), b = make("b", {2}, 72);
+  Tensor<double> x({4, 6});  // 3 + 4 = 7 columns needed
+  auto message = [&](auto&& f) {
+    try {
+      f();
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message([&] { c2_linear(t.input(x), t.param(W0), t.param(W1), t.param(b)); })
+                .find("c2_linear: x (4, 6) must have W0's + W1's in features = 3 + 4"),
+            std::string::npos);
+  Tensor<double> x7({4, 7});
+  // An activation needs two blocks of the same width (regular^m).
+  EXPECT_NE(message([&] {
+              c2_linear(t.input(x7), t.param(W0), t.param(W1), t.param(b), Act::kSiLU);
+            }).find("same out features"),
+            std::string::npos);
+  P b3 = make("b3", {3}, 73);
+  EXPECT_NE(message([&] { c2_linear(t.input(x7), t.param(W0), t.param(W1), t.param(b3)); })
+                .find("bias must be (2)"),
+            std::string::npos);
 }
 
 TEST(GradCheck, AddSubMulDiv) {
@@ -313,6 +391,48 @@ TEST(GradCheck, AttentionCompileTimeHeadSizes) {
         },
         {&q, &k, &v}, o);
     EXPECT_TRUE(r.passed()) << "head size " << dh << ": " << r.summary();
+  }
+}
+
+TEST(GradCheck, AttentionTransposedKeyKernelsWithMasks) {
+  // Fixed head sizes with Tk <= 64 keys take the kernels that hold K (and V) transposed; 19 keys
+  // is the flow-matching transformer's sequence, 70 takes the row-by-row kernels again. Both with
+  // an additive batched mask and with a boolean mask whose last query row attends to nothing.
+  for (int64_t dh : {16, 32}) {
+    for (int64_t Tk : {19, 70}) {
+      const int64_t Tq = 3;
+      P q = make("q", {2, Tq, 2 * dh}, 45), k = make("k", {2, Tk, 2 * dh}, 46),
+        v = make("v", {2, Tk, 2 * dh}, 47);
+      Tensor<double> m({2, Tq, Tk});
+      randomize(m, 48, -2, 2);
+      std::vector<uint8_t> keep(size_t(Tq * Tk), 1);
+      for (int64_t j = 0; j < Tk; ++j) keep[size_t((Tq - 1) * Tk + j)] = 0;
+      keep[1] = 0;
+      GradCheckOptions o;
+      o.max_entries_per_param = 16;
+      const std::string what = "head size " + std::to_string(dh) + ", " + std::to_string(Tk) +
+                               " keys";
+      GradCheckResult r = gradcheck(
+          [&](Tape<double>& t) {
+            return weighted_sum(
+                attention(t.param(q), t.param(k), t.param(v), 2, t.constant(m)));
+          },
+          {&q, &k, &v}, o);
+      EXPECT_TRUE(r.passed()) << what << ", additive mask: " << r.summary();
+      r = gradcheck(
+          [&](Tape<double>& t) {
+            return weighted_sum(
+                attention(t.param(q), t.param(k), t.param(v), 2, keep, Shape{Tq, Tk}));
+          },
+          {&q, &k, &v}, o);
+      EXPECT_TRUE(r.passed()) << what << ", boolean mask: " << r.summary();
+      Tape<double> t;
+      Var<double> out = attention(t.input(q.value), t.input(k.value), t.input(v.value), 2, keep,
+                                  Shape{Tq, Tk});
+      for (int64_t b = 0; b < 2; ++b)
+        for (int64_t e = 0; e < 2 * dh; ++e)
+          EXPECT_EQ(out.value()[(b * Tq + Tq - 1) * 2 * dh + e], 0.0) << what;
+    }
   }
 }
 

@@ -386,3 +386,136 @@ TEST(GradCheck, PointwiseInputGradientAndAttention) {
 
 }  // namespace
 }  // namespace symflow::eq
+
+namespace symflow::eq {
+namespace {
+
+// Number of c2_linear ops with an activation on the tape (the fused ELinear + EPointwise).
+template <class T>
+int fused_activations(const ad::Tape<T>& t) {
+  int n = 0;
+  for (int32_t i = 0; i < t.size(); ++i)
+    n += t.node(i).op == ad::Op::kC2Linear && t.node(i).act != ad::Act::kNone;
+  return n;
+}
+
+TEST(ELinear, C2FusedActivationEqualsELinearThenEPointwise) {
+  auto G = c2();
+  auto in = parse_representation(G, "sign^3+trivial^2+regular");
+  auto hid = multiple(regular(G), 5);
+  ASSERT_TRUE(FourierBasis::of(hid)->is_c2_hadamard());
+  EXPECT_FALSE(FourierBasis::of(multiple(regular(dihedral(3)), 2))->is_c2_hadamard());
+  nn::Rng rng(50);
+  ELinear<double> lin(in, hid, rng);
+  ASSERT_TRUE(lin.is_c2_fused());
+  for (auto* p : lin.parameters()) ad::randomize(*p, 51);
+  auto fin = FourierBasis::of(in);
+  RowMat X = random_rows(4, in.dim(), 52);
+  for (ad::Act a : {ad::Act::kSiLU, ad::Act::kGELU, ad::Act::kTanh, ad::Act::kReLU}) {
+    SCOPED_TRACE(ad::act_name(a));
+    EPointwise<double> act(hid, a);
+    ad::Tape<double> t;
+    ad::Var<double> xf = fin->to_fourier(t.input(X.data(), {4, in.dim()}));
+    ad::Var<double> fused = lin.forward_act(xf, act);
+    EXPECT_EQ(fused_activations(t), 1);
+    // The unfused path: the ELinear's output, then the mix / act / mix of EPointwise.
+    ad::Var<double> ref = FourierBasis::of(hid)->pointwise_in_regular_basis(lin.forward(xf), a);
+    double err = 0, mag = 0;
+    for (int64_t e = 0; e < ref.numel(); ++e) {
+      err = std::max(err, std::abs(fused.value()[e] - ref.value()[e]));
+      mag = std::max(mag, std::abs(ref.value()[e]));
+    }
+    EXPECT_LT(err, 1e-12);
+    EXPECT_GT(mag, 1e-2);
+  }
+  // An activation on another basis is not fused (and stays correct).
+  auto hid2 = multiple(regular(G), 6);
+  ELinear<double> lin2(in, hid2, rng);
+  EPointwise<double> other(multiple(regular(G), 5), ad::Act::kSiLU);
+  ad::Tape<double> t;
+  ad::Var<double> xf = fin->to_fourier(t.input(X.data(), {4, in.dim()}));
+  EXPECT_THROW(lin2.forward_act(xf, other), std::invalid_argument);
+  EXPECT_EQ(fused_activations(t), 0);
+}
+
+TEST(GradCheck, C2FusedEMLPAndETransformer) {
+  // The C2 networks take the fused c2_linear path in every hidden layer.
+  auto G = c2();
+  auto in = parse_representation(G, "sign^2+trivial^2+regular");
+  auto out = parse_representation(G, "sign+regular");
+  nn::Rng rng(53);
+  {
+    EMLP<double> mlp(in, out, rng, {.hidden_copies = 3, .layers = 3, .act = ad::Act::kGELU});
+    RowMat X = random_rows(3, in.dim(), 54);
+    ad::Tape<double> t;
+    mlp.forward(t.input(X.data(), {3, in.dim()}));
+    EXPECT_EQ(fused_activations(t), 2);
+    expect_gradcheck(mlp, [&](ad::Tape<double>& t) {
+      return ad::sum(ad::square(mlp.forward(t.input(X.data(), {3, in.dim()}))));
+    });
+    Net<double> f = [&](ad::Tape<double>&, ad::Var<double> x) { return mlp.forward(x); };
+    EXPECT_LT(equivariance_error<double>(f, in, out, X, {3, in.dim()}), 1e-12);
+  }
+  {
+    ETransformerEncoder<double> tr(
+        in, out, rng,
+        {.hidden_copies = 2, .layers = 2, .heads = 2, .mlp_ratio = 2, .tokens = 3, .cond_dim = 2});
+    RowMat X = random_rows(6, in.dim(), 55);
+    std::vector<double> cond = {0.2, -0.3, 0.9, 0.4};
+    ad::Tape<double> t;
+    tr.forward(t.input(X.data(), {2, 3, in.dim()}), t.input(cond.data(), {2, 2}));
+    EXPECT_EQ(fused_activations(t), 2);
+    expect_gradcheck(tr, [&](ad::Tape<double>& t) {
+      return ad::sum(ad::square(
+          tr.forward(t.input(X.data(), {2, 3, in.dim()}), t.input(cond.data(), {2, 2}))));
+    });
+  }
+}
+
+}  // namespace
+}  // namespace symflow::eq
+
+namespace symflow::eq {
+namespace {
+
+TEST(FourierBasis, PairwiseChangeOfBasisEqualsTheDenseOneWithItsGradient) {
+  // A bimanual-style C2 reflection (swapped pairs, negated entries, fixed entries) plus
+  // invariant features takes the pairwise path; D3's defining representation (columns of P
+  // with three non-zeros) keeps the dense one. Both must compute x P and x P^T.
+  auto G = c2();
+  SignedPerm s = SignedPerm::identity(7);
+  s.perm = {3, 4, 2, 0, 1, 5, 6};
+  s.sign = {1, -1, -1, 1, -1, 1, -1};
+  Representation c2rep = direct_sum({signed_permutation(G, {s}, "arms"), trivial(G, 2)});
+  Representation d3rep = parse_representation(dihedral(3), "defining+trivial");
+  ASSERT_TRUE(FourierBasis::of(c2rep)->is_pairwise());
+  for (const Representation* rep : {&c2rep, &d3rep}) {
+    auto fb = FourierBasis::of(*rep);
+    SCOPED_TRACE(rep->name() + (fb->is_pairwise() ? " (pairwise)" : " (dense)"));
+    const int n = rep->dim();
+    RowMat X = random_rows(4, n, 60);
+    RowMat Yd = X * fb->P(), Zd = X * fb->P().transpose();
+    Net<double> to = [&](ad::Tape<double>&, ad::Var<double> x) { return fb->to_fourier(x); };
+    Net<double> from = [&](ad::Tape<double>&, ad::Var<double> x) { return fb->from_fourier(x); };
+    EXPECT_LT(max_abs(run<double>(to, X, {4, n}) - Yd), 1e-14);
+    EXPECT_LT(max_abs(run<double>(from, X, {4, n}) - Zd), 1e-14);
+    Net<float> tof = [&](ad::Tape<float>&, ad::Var<float> x) { return fb->to_fourier(x); };
+    EXPECT_LT(max_abs(run<float>(tof, X, {4, n}) - Yd), 1e-5);
+    // Input gradients (the Fourier changes have no parameters).
+    ad::Param<double> x("x", {2, 2, n});
+    ad::randomize(x, 61);
+    RowMat Wt = random_rows(4, n, 62);
+    for (bool inverse : {false, true}) {
+      ad::GradCheckResult r = ad::gradcheck(
+          [&](ad::Tape<double>& t) {
+            ad::Var<double> y = inverse ? fb->from_fourier(t.param(x)) : fb->to_fourier(t.param(x));
+            return ad::sum(ad::mul(y, t.constant(Wt.data(), {2, 2, n})));
+          },
+          {&x});
+      EXPECT_TRUE(r.passed()) << (inverse ? "from_fourier: " : "to_fourier: ") << r.summary();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace symflow::eq

@@ -1,0 +1,181 @@
+// c2_linear: the equivariant linear layer of the reflection group C2 in Fourier coordinates, as
+// one op (two GEMMs straight into one output, bias and activation in one epilogue pass).
+//
+// Payload: in = {x, W0, W1, b (or -1)}; act; rows = R (rows of x flattened), cols = n0 (the
+// columns of x in the first block); aux = z (R, m0 + m1), the GEMM outputs plus bias, kept when
+// there is an activation and the node requires grad.
+//
+// Forward: z = [x0 W0^T + b | x1 W1^T] with x0 = x[:, :n0], x1 = x[:, n0:]. Without activation
+// y = z. With one (m0 = m1 = m, the Fourier coordinates of regular^m), per copy c with
+// t = z[:, c], s = z[:, m + c] (the copy's trivial and sign components):
+//   u = (t + s) / sqrt2, w = (t - s) / sqrt2          (its two regular coordinates)
+//   y[:, c] = (act(u) + act(w)) / sqrt2, y[:, m + c] = (act(u) - act(w)) / sqrt2.
+// Backward (docs/derivations.md): with dy_t = dy[:, c], dy_s = dy[:, m + c],
+//   du = act'(u) (dy_t + dy_s) / sqrt2, dw = act'(w) (dy_t - dy_s) / sqrt2,
+//   dz[:, c] = (du + dw) / sqrt2, dz[:, m + c] = (du - dw) / sqrt2;
+// then db = sum_r dz0, dx0 = dz0 W0, dx1 = dz1 W1, dW0 = dz0^T x0, dW1 = dz1^T x1.
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "autodiff/act_math.h"
+#include "autodiff/gemm.h"
+#include "autodiff/kernels.h"
+#include "autodiff/ops.h"
+
+namespace symflow::ad {
+
+using detail::fail;
+using detail::grad_gemm_of;
+using detail::grad_of;
+using detail::input;
+
+namespace {
+
+constexpr double kInvSqrt2 = 0.70710678118654752440;
+
+// In place on one row z (2m): the activation in the regular basis (see the file comment).
+template <Act A, class T>
+inline void regular_act_row(const T* z, T* y, int64_t m) {
+  const T h = T(kInvSqrt2);
+#pragma omp simd
+  for (int64_t c = 0; c < m; ++c) {
+    const T t = z[c], s = z[m + c];
+    const T pu = detail::act_forward<A>(h * (t + s));
+    const T pw = detail::act_forward<A>(h * (t - s));
+    y[c] = h * (pu + pw);
+    y[m + c] = h * (pu - pw);
+  }
+}
+
+}  // namespace
+
+template <class T>
+Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act) {
+  const char* who = "c2_linear";
+  Tape<T>& t = detail::tape_of(x, who);
+  t.check(W0, who);
+  t.check(W1, who);
+  const Shape& sx = x.shape();
+  const Shape& s0 = W0.shape();
+  const Shape& s1 = W1.shape();
+  if (sx.rank != 2 && sx.rank != 3) fail(who, "x must be (N, in) or (B, T, in), got " + sx.str());
+  if (s0.rank != 2 || s1.rank != 2 || s0[0] < 1 || s0[1] < 1 || s1[0] < 1 || s1[1] < 1)
+    fail(who, "W0 and W1 must be non-empty (out, in) matrices, got " + s0.str() + " and " +
+                  s1.str());
+  const int64_t n0 = s0[1], n1 = s1[1], m0 = s0[0], m1 = s1[0];
+  const int64_t n = n0 + n1, m = m0 + m1;
+  if (sx[sx.rank - 1] != n)
+    fail(who, "x " + sx.str() + " must have W0's + W1's in features = " + std::to_string(n0) +
+                  " + " + std::to_string(n1) + " columns (W0 " + s0.str() + ", W1 " + s1.str() +
+                  ")");
+  if (act != Act::kNone && m0 != m1)
+    fail(who, "an activation needs W0 and W1 with the same out features (regular^m), got " +
+                  s0.str() + " and " + s1.str());
+  if (b.valid()) {
+    t.check(b, who);
+    if (b.shape().rank != 1 || b.shape()[0] != m0)
+      fail(who, "bias must be (" + std::to_string(m0) + ") (W0's out features), got " +
+                    b.shape().str());
+  }
+  const int64_t R = sx.numel() / n;
+  Shape sy = sx;
+  sy.dim[sx.rank - 1] = m;
+  Var<T> y = t.record(Op::kC2Linear, sy, {x, W0, W1, b}, who);
+  const bool keep_z = act != Act::kNone && t.node(y.id).requires_grad;
+  T* z = keep_z ? t.scratch(R * m) : nullptr;
+  Node<T>& nd = t.node(y.id);
+  nd.act = act;
+  nd.rows = R;
+  nd.cols = n0;
+  nd.aux = z;
+  T* yv = nd.out;
+  T* zv = keep_z ? z : yv;  // without a saved z the epilogue runs in place
+  const T* xv = x.value();
+  gemm<T>(false, true, R, m0, n0, T(1), xv, n, W0.value(), n0, T(0), zv, m);
+  gemm<T>(false, true, R, m1, n1, T(1), xv + n0, n, W1.value(), n1, T(0), zv + m0, m);
+  const T* bv = b.valid() ? b.value() : nullptr;
+  if (act == Act::kNone && !bv) return y;
+  detail::dispatch_act(act, [&](auto tag) {
+    constexpr Act A = decltype(tag)::value;
+#pragma omp parallel for schedule(static) if (R * m >= detail::kParallelElems)
+    for (int64_t r = 0; r < R; ++r) {
+      T* zr = zv + r * m;
+      if (bv)
+        for (int64_t j = 0; j < m0; ++j) zr[j] += bv[j];
+      if constexpr (A != Act::kNone) regular_act_row<A>(zr, yv + r * m, m0);
+    }
+  });
+  return y;
+}
+
+template <class T>
+void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
+  const Node<T>& nx = *input(t, nd, 0);
+  const Node<T>& nw0 = *input(t, nd, 1);
+  const Node<T>& nw1 = *input(t, nd, 2);
+  const int64_t R = nd.rows, n0 = nd.cols, m0 = nw0.shape[0], m1 = nw1.shape[0];
+  const int64_t n1 = nw1.shape[1], n = n0 + n1, m = m0 + m1;
+  T bx = 1, bw0 = 1, bw1 = 1;
+  T* dx = grad_gemm_of(t, nd, 0, &bx);
+  T* dW0 = grad_gemm_of(t, nd, 1, &bw0);
+  T* dW1 = grad_gemm_of(t, nd, 2, &bw1);
+  T* db = nd.in[3] >= 0 ? grad_of(t, nd, 3) : nullptr;
+  const T* dz = nd.grad;
+  if (nd.act != Act::kNone) {
+    T* g = t.scratch(R * m);
+    const T* z = nd.aux;
+    const T h = T(kInvSqrt2);
+    dispatch_act(nd.act, [&](auto tag) {
+      constexpr Act A = decltype(tag)::value;
+#pragma omp parallel for schedule(static) if (R * m >= kParallelElems)
+      for (int64_t r = 0; r < R; ++r) {
+        const T* zr = z + r * m;
+        const T* dyr = nd.grad + r * m;
+        T* gr = g + r * m;
+#pragma omp simd
+        for (int64_t c = 0; c < m0; ++c) {
+          const T u = h * (zr[c] + zr[m0 + c]), w = h * (zr[c] - zr[m0 + c]);
+          // act_derivative reads y only for the activations whose derivative is a function of y.
+          const T yu = act_needs_input(A) ? T(0) : act_forward<A>(u);
+          const T yw = act_needs_input(A) ? T(0) : act_forward<A>(w);
+          const T du = act_derivative<A>(u, yu) * h * (dyr[c] + dyr[m0 + c]);
+          const T dw = act_derivative<A>(w, yw) * h * (dyr[c] - dyr[m0 + c]);
+          gr[c] = h * (du + dw);
+          gr[m0 + c] = h * (du - dw);
+        }
+      }
+    });
+    dz = g;
+  }
+  // db (m0) += sum_r dz[r, :m0]: column blocks are disjoint, rows summed in order.
+  if (db) {
+    constexpr int64_t kCols = 64;
+    const int64_t blocks = (m0 + kCols - 1) / kCols;
+#pragma omp parallel for schedule(static) if (R * m0 >= kParallelElems)
+    for (int64_t cb = 0; cb < blocks; ++cb) {
+      const int64_t j0 = cb * kCols, j1 = std::min(m0, j0 + kCols);
+      for (int64_t r = 0; r < R; ++r) {
+        const T* dzr = dz + r * m;
+        for (int64_t j = j0; j < j1; ++j) db[j] += dzr[j];
+      }
+    }
+  }
+  const T* x = nx.value;
+  // The two blocks of dx are disjoint columns, so both take the same beta.
+  if (dx) {
+    gemm<T>(false, false, R, n0, m0, T(1), dz, m, nw0.value, n0, bx, dx, n);
+    gemm<T>(false, false, R, n1, m1, T(1), dz + m0, m, nw1.value, n1, bx, dx + n0, n);
+  }
+  if (dW0) gemm<T>(true, false, m0, n0, R, T(1), dz, m, x, n, bw0, dW0, n0);
+  if (dW1) gemm<T>(true, false, m1, n1, R, T(1), dz + m0, m, x + n0, n, bw1, dW1, n1);
+}
+
+#define SYMFLOW_INSTANTIATE(T)                                      \
+  template Var<T> c2_linear<T>(Var<T>, Var<T>, Var<T>, Var<T>, Act); \
+  template void detail::bw_c2_linear<T>(Tape<T>&, const Node<T>&);
+SYMFLOW_INSTANTIATE(float)
+SYMFLOW_INSTANTIATE(double)
+#undef SYMFLOW_INSTANTIATE
+
+}  // namespace symflow::ad
