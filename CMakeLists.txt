@@ -29,6 +29,9 @@ add_compile_options(-Wall -Wextra)
 # GELUs, Mish, exp, tanh, erf all scalar). The values are unchanged: this allows if-conversion,
 # not reassociation or contraction (Clang's default already).
 add_compile_options(-fno-trapping-math)
+# Nothing reads errno after a math function, and with it std::sqrt is a call (to set EDOM for a
+# negative argument) that no loop vectorises around.
+add_compile_options(-fno-math-errno)
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   # Clang reports every `#pragma omp simd` loop it leaves scalar (under the sanitizers, all of
   # ops_attention.cc's): a missed optimisation, not a defect of the code.

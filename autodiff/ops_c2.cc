@@ -14,6 +14,8 @@
 //   du = act'(u) (dy_t + dy_s) / sqrt2, dw = act'(w) (dy_t - dy_s) / sqrt2,
 //   dz[:, c] = (du + dw) / sqrt2, dz[:, m + c] = (du - dw) / sqrt2;
 // then db = sum_r dz0, dx0 = dz0 W0, dx1 = dz1 W1, dW0 = dz0^T x0, dW1 = dz1^T x1.
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -33,6 +35,29 @@ using detail::input;
 namespace {
 
 constexpr double kInvSqrt2 = 0.70710678118654752440;
+
+// The two blocks' GEMMs are independent and (for regular features) of the same size. On two
+// threads each block runs on its own thread (one single-threaded GEMM each: a GEMM called inside a
+// parallel region runs on its caller's thread) instead of both GEMMs splitting each of two
+// half-size products over both threads; otherwise one after the other, each on every thread.
+// Below this many multiply-adds (batch-1 sampling) there is no parallel region at all.
+constexpr int64_t kBlockParallelMacs = int64_t(1) << 18;
+
+template <class A, class B>
+void run_blocks(int64_t macs, A&& block0, B&& block1) {
+  if (macs >= kBlockParallelMacs && omp_get_max_threads() == 2 && !omp_in_parallel()) {
+#pragma omp parallel num_threads(2)
+    {
+      if (omp_get_thread_num() == 0)
+        block0();
+      else
+        block1();
+    }
+  } else {
+    block0();
+    block1();
+  }
+}
 
 // In place on one row z (2m): the activation in the regular basis (see the file comment).
 template <Act A, class T>
@@ -92,8 +117,12 @@ Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act) {
   T* yv = nd.out;
   T* zv = keep_z ? z : yv;  // without a saved z the epilogue runs in place
   const T* xv = x.value();
-  gemm<T>(false, true, R, m0, n0, T(1), xv, n, W0.value(), n0, T(0), zv, m);
-  gemm<T>(false, true, R, m1, n1, T(1), xv + n0, n, W1.value(), n1, T(0), zv + m0, m);
+  const T* w0 = W0.value();
+  const T* w1 = W1.value();
+  run_blocks(
+      R * (m0 * n0 + m1 * n1),
+      [&] { gemm<T>(false, true, R, m0, n0, T(1), xv, n, w0, n0, T(0), zv, m); },
+      [&] { gemm<T>(false, true, R, m1, n1, T(1), xv + n0, n, w1, n1, T(0), zv + m0, m); });
   const T* bv = b.valid() ? b.value() : nullptr;
   if (act == Act::kNone && !bv) return y;
   detail::dispatch_act(act, [&](auto tag) {
@@ -163,12 +192,16 @@ void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
   }
   const T* x = nx.value;
   // The two blocks of dx are disjoint columns, so both take the same beta.
-  if (dx) {
-    gemm<T>(false, false, R, n0, m0, T(1), dz, m, nw0.value, n0, bx, dx, n);
-    gemm<T>(false, false, R, n1, m1, T(1), dz + m0, m, nw1.value, n1, bx, dx + n0, n);
-  }
-  if (dW0) gemm<T>(true, false, m0, n0, R, T(1), dz, m, x, n, bw0, dW0, n0);
-  if (dW1) gemm<T>(true, false, m1, n1, R, T(1), dz + m0, m, x + n0, n, bw1, dW1, n1);
+  run_blocks(
+      R * (m0 * n0 + m1 * n1) * ((dx ? 1 : 0) + (dW0 || dW1 ? 1 : 0)),
+      [&] {
+        if (dx) gemm<T>(false, false, R, n0, m0, T(1), dz, m, nw0.value, n0, bx, dx, n);
+        if (dW0) gemm<T>(true, false, m0, n0, R, T(1), dz, m, x, n, bw0, dW0, n0);
+      },
+      [&] {
+        if (dx) gemm<T>(false, false, R, n1, m1, T(1), dz + m0, m, nw1.value, n1, bx, dx + n0, n);
+        if (dW1) gemm<T>(true, false, m1, n1, R, T(1), dz + m0, m, x + n0, n, bw1, dW1, n1);
+      });
 }
 
 #define SYMFLOW_INSTANTIATE(T)                                      \

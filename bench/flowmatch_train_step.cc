@@ -2,14 +2,23 @@
 // network and batch size, on synthetic demonstrations shaped like the bimanual tasks
 // (d_obs = 32 with a swap-and-negate reflection, d_act = 20, H = 2, T_p = 16), for the MLP and
 // the transformer velocity fields.
-//   flowmatch_train_step [--steps N] [--budget smoke|quick|paper] [--threads T] [--only TEXT]
+//   flowmatch_train_step [--steps N] [--rounds R] [--budget smoke|quick|paper] [--threads T]
+//                        [--only TEXT]
+// Every variant's trainer is built and warmed up first; then R rounds each time N steps of every
+// variant in turn, so a drift of the machine's speed hits all of them alike. Printed per variant:
+// the median over rounds of its ms per step (wall and CPU, all threads) and the median over
+// rounds of its ratio to the baseline of its round: the MLP baseline for the MLP variants, the
+// transformer baseline for the transformer ones (and, for those, to the MLP baseline too).
 #include <omp.h>
 #include <time.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "bench/synthetic_demos.h"
 #include "flowmatch/trainer.h"
@@ -28,31 +37,30 @@ double process_cpu_seconds() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int steps = 30, threads = 2;
+  int steps = 30, threads = 2, rounds = 5;
   std::string budget = "paper";
-  std::string only;  // run only the variants whose label contains this (the MLP baseline always)
+  std::string only;  // run only the variants whose label contains this (and their baselines)
   for (int i = 1; i + 1 < argc; i += 2) {
     std::string a = argv[i];
     if (a == "--steps") steps = std::atoi(argv[i + 1]);
+    if (a == "--rounds") rounds = std::atoi(argv[i + 1]);
     if (a == "--budget") budget = argv[i + 1];
     if (a == "--threads") threads = std::atoi(argv[i + 1]);
     if (a == "--only") only = argv[i + 1];
   }
+  if (steps < 1 || rounds < 1 || threads < 1) {
+    std::fprintf(stderr, "flowmatch_train_step: --steps, --rounds and --threads must be >= 1\n");
+    return 2;
+  }
   omp_set_num_threads(threads);
   fm::DemoDataset ds = symflow::bench::synthetic_demos(32, 20, 20, 100);
-  std::printf("train step, %s budget, %d threads, %d timed steps (after 3 warm-up steps)\n",
-              budget.c_str(), threads, steps);
-  std::printf(
-      "| method | ms/step | relative to baseline | CPU ms/step | CPU relative to baseline |\n"
-      "| --- | --- | --- | --- | --- |\n");
-  double base = 0, base_cpu = 0;
   struct Variant {
     fm::Method method;
     const char* arch;
     const char* label;
     const char* net = "mlp";  // TrainConfig::arch
   };
-  const Variant variants[] = {
+  const Variant all[] = {
       {fm::Method::kBaseline, "average", "baseline"},
       {fm::Method::kSymAug, "average", "symaug"},
       {fm::Method::kEquivReg, "average", "equivreg"},
@@ -60,33 +68,75 @@ int main(int argc, char** argv) {
       {fm::Method::kEquivNet, "emlp", "equivnet (emlp)"},
       // The transformer fields (tf_width, tf_layers, heads at their defaults).
       {fm::Method::kBaseline, "average", "transformer baseline", "transformer"},
+      {fm::Method::kSymAug, "average", "transformer symaug", "transformer"},
+      {fm::Method::kEquivReg, "average", "transformer equivreg", "transformer"},
       {fm::Method::kEquivNet, "average", "transformer equivnet (average)", "transformer"},
       {fm::Method::kEquivNet, "etransformer", "transformer equivnet (etransformer)", "transformer"},
   };
-  for (const Variant& v : variants) {
-    const bool mlp_baseline = v.method == fm::Method::kBaseline && std::string(v.net) == "mlp";
-    if (!only.empty() && !mlp_baseline && std::string(v.label).find(only) == std::string::npos)
+  auto is_transformer = [](const Variant& v) { return std::string(v.net) == "transformer"; };
+  // The variants asked for, with the baselines they are compared with: the MLP baseline always,
+  // the transformer baseline when a transformer variant is measured.
+  std::vector<const Variant*> chosen{&all[0]};
+  bool any_tf = false;
+  for (const Variant& v : all) {
+    if (&v == &all[0] || (!only.empty() && std::string(v.label).find(only) == std::string::npos))
       continue;
+    chosen.push_back(&v);
+    any_tf = any_tf || is_transformer(v);
+  }
+  const Variant* tf_baseline = &all[5];
+  if (any_tf && std::find(chosen.begin(), chosen.end(), tf_baseline) == chosen.end())
+    chosen.insert(chosen.begin() + 1, tf_baseline);
+  std::vector<std::unique_ptr<fm::Trainer>> trainers;
+  for (const Variant* v : chosen) {
     fm::TrainConfig c = fm::TrainConfig::preset(budget);
-    c.method = v.method;
-    c.equivnet_arch = v.arch;
-    c.arch = v.net;
+    c.method = v->method;
+    c.equivnet_arch = v->arch;
+    c.arch = v->net;
     c.val_fraction = 0;
     c.threads = threads;
-    fm::Trainer t(c, ds);
-    for (int i = 0; i < 3; ++i) t.step();
-    auto t0 = std::chrono::steady_clock::now();
-    const double cpu0 = process_cpu_seconds();
-    for (int i = 0; i < steps; ++i) t.step();
-    double ms =
-        1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / steps;
-    const double cpu_ms = 1e3 * (process_cpu_seconds() - cpu0) / steps;
-    // Relative to the MLP baseline (the first row); on a loaded machine the CPU time (all
-    // threads) is the steadier of the two.
-    if (v.method == fm::Method::kBaseline && std::string(v.net) == "mlp")
-      base = ms, base_cpu = cpu_ms;
-    std::printf("| %s | %.2f | %.2f | %.2f | %.2f |\n", v.label, ms, ms / base, cpu_ms,
-                cpu_ms / base_cpu);
+    trainers.push_back(std::make_unique<fm::Trainer>(c, ds));
+    for (int i = 0; i < 3; ++i) trainers.back()->step();
+  }
+  const size_t n = chosen.size();
+  std::vector<std::vector<double>> ms(n), cpu(n);
+  for (int r = 0; r < rounds; ++r)
+    for (size_t k = 0; k < n; ++k) {
+      auto t0 = std::chrono::steady_clock::now();
+      const double cpu0 = process_cpu_seconds();
+      for (int i = 0; i < steps; ++i) trainers[k]->step();
+      ms[k].push_back(1e3 *
+                      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+                      steps);
+      cpu[k].push_back(1e3 * (process_cpu_seconds() - cpu0) / steps);
+    }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    const size_t h = v.size() / 2;
+    return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+  };
+  // Per-round ratios of variant k to variant b.
+  auto ratio = [&](const std::vector<std::vector<double>>& t, size_t k, size_t b) {
+    std::vector<double> q;
+    for (int r = 0; r < rounds; ++r) q.push_back(t[k][r] / t[b][r]);
+    return median(q);
+  };
+  size_t mlp_base = 0, tf_base = 0;
+  for (size_t k = 0; k < n; ++k)
+    if (chosen[k]->method == fm::Method::kBaseline)
+      (is_transformer(*chosen[k]) ? tf_base : mlp_base) = k;
+  std::printf(
+      "train step, %s budget, %d threads, %d rounds of %d timed steps per variant (after 3 "
+      "warm-up steps), medians over the rounds\n",
+      budget.c_str(), threads, rounds, steps);
+  std::printf(
+      "| method | ms/step | relative to its baseline | relative to the MLP baseline | CPU ms/step "
+      "| CPU relative to its baseline |\n"
+      "| --- | --- | --- | --- | --- | --- |\n");
+  for (size_t k = 0; k < n; ++k) {
+    const size_t b = is_transformer(*chosen[k]) ? tf_base : mlp_base;
+    std::printf("| %s | %.2f | %.2f | %.2f | %.2f | %.2f |\n", chosen[k]->label, median(ms[k]),
+                ratio(ms, k, b), ratio(ms, k, mlp_base), median(cpu[k]), ratio(cpu, k, b));
   }
   return 0;
 }

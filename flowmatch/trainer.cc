@@ -14,6 +14,7 @@
 
 #include "autodiff/ops.h"
 #include "common/atomic_file.h"
+#include "common/fast_normal.h"
 #include "common/fingerprint.h"
 #include "equivariance/basis_fingerprint.h"
 #include "nn/checkpoint.h"
@@ -54,7 +55,7 @@ struct Trainer::Batch {
   std::vector<float> obs, a1, a0, k, ak, target, obs_g, ak_g;
   std::vector<float> spare;  // a dropped row (data-parallel): observation, then a chunk
   std::vector<float> tmp;    // a reflected row
-  std::vector<double> u;     // the noise's uniform pairs (u1, u2) of the kept rows
+  std::vector<double> u;     // the noise's uniforms of the kept rows: per row C u1, then C u2
 };
 
 Trainer::Trainer(const TrainConfig& config, const DemoDataset& demos, dist::Comm& comm)
@@ -158,7 +159,8 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
   std::vector<float>& tmp = b.tmp;
   // The draws, in the order of the stream: per row the window, the reflection, the time and the
   // noise's uniforms. The noise itself (Box-Muller: a log, a cos and a sqrt per entry, most of
-  // this function's time) is computed after, over the kept rows in parallel, with the same values.
+  // this function's time) is computed after, over the kept rows in parallel and vectorised
+  // (common/fast_normal.h: within an ulp of symflow::standard_normal's libm values).
   for (int i = 0; i < B; ++i) {
     const bool keep = i >= lo && i < hi;
     const size_t r = keep ? size_t(i - lo) : 0;
@@ -190,10 +192,11 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
     }
     if (keep) {
       b.k[r] = k;
-      double* u = &b.u[r * 2 * C];
+      double* u1 = &b.u[r * 2 * C];
+      double* u2 = u1 + C;
       for (int c = 0; c < C; ++c) {  // as symflow::standard_normal draws them
-        u[2 * c] = 1.0 - nn::uniform01(rng);
-        u[2 * c + 1] = nn::uniform01(rng);
+        u1[c] = 1.0 - nn::uniform01(rng);
+        u2[c] = nn::uniform01(rng);
       }
     } else {
       rng.discard(2 * uint64_t(C));
@@ -201,14 +204,15 @@ void Trainer::make_batch(uint64_t stream, int64_t index, int B, const WindowSamp
   }
 #pragma omp parallel for schedule(static) if (int64_t(R) * C >= 4096)
   for (int r = 0; r < R; ++r) {
-    const double* u = &b.u[size_t(r) * 2 * C];
+    const double* u1 = &b.u[size_t(r) * 2 * C];
+    const double* u2 = u1 + C;
     const float k = b.k[r];
     const float* a = &b.a1[size_t(r) * C];
     float* a0_row = &b.a0[size_t(r) * C];
     float* ak_row = &b.ak[size_t(r) * C];
     float* target_row = &b.target[size_t(r) * C];
     for (int c = 0; c < C; ++c) {
-      const float a0 = float(symflow::box_muller(u[2 * c], u[2 * c + 1]));
+      const float a0 = float(symflow::fast_box_muller(u1[c], u2[c]));
       a0_row[c] = a0;
       ak_row[c] = (1.0f - k) * a0 + k * a[c];
       target_row[c] = a[c] - a0;

@@ -228,9 +228,15 @@ double grad_norm(const ParamList<T>& params) {
   for (const ad::Param<T>* p : params) {
     const T* g = p->grad.data();
     const int64_t n = p->grad.numel();
-    double s = 0.0;
-    for (int64_t i = 0; i < n; ++i) s += static_cast<double>(g[i]) * g[i];
-    sum += s;
+    // Eight partial sums in a fixed order (entry i goes to lane i mod 8), so the loop
+    // vectorises and the result does not depend on how: one running sum was a chain of
+    // dependent additions, 4 cycles an entry.
+    double lane[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    int64_t i = 0;
+    for (; i + 8 <= n; i += 8)
+      for (int l = 0; l < 8; ++l) lane[l] += static_cast<double>(g[i + l]) * g[i + l];
+    for (int l = 0; i < n; ++i, ++l) lane[l] += static_cast<double>(g[i]) * g[i];
+    sum += ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
   }
   return std::sqrt(sum);
 }

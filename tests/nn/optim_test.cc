@@ -171,6 +171,23 @@ TEST(ClipGradNorm, ScalesToMaxNormAndReturnsTheOldNorm) {
   EXPECT_NEAR(a.grad[0], 0.6, 1e-6);
 }
 
+TEST(ClipGradNorm, NormOfLongAndRaggedGradientsEqualsTheDirectSum) {
+  // Lengths around the eight partial sums: 0 to 8 full groups plus every remainder.
+  for (int n : {1, 7, 8, 9, 15, 16, 17, 1001}) {
+    Param<float> a("a", {n}), b("b", {3});
+    double want = 0;
+    for (int i = 0; i < n; ++i) {
+      a.grad[i] = float(std::sin(0.37 * i) * (1 + i % 5));
+      want += double(a.grad[i]) * a.grad[i];
+    }
+    for (int i = 0; i < 3; ++i) {
+      b.grad[i] = float(i + 1);
+      want += double(b.grad[i]) * b.grad[i];
+    }
+    EXPECT_NEAR(grad_norm<float>({&a, &b}), std::sqrt(want), 1e-12 * std::sqrt(want)) << n;
+  }
+}
+
 TEST(ClipGradNorm, NonFiniteGradientThrowsNamingTheParameter) {
   Param<double> a = make_param("layer.weight", {0.0, 0.0});
   a.grad[1] = std::nan("");
