@@ -33,6 +33,22 @@ inline T* grad_gemm_of(Tape<T>& t, const Node<T>& n, int j, T* beta) {
 
 [[noreturn]] void fail(const std::string& who, const std::string& what);
 
+// db[j] += sum_r dz[r * ld + j] for j < cols (a bias gradient): blocks of 64 columns in
+// parallel, each summing its rows in order, so the result does not depend on the thread count.
+template <class T>
+inline void add_column_sums(const T* dz, int64_t ld, int64_t R, int64_t cols, T* db) {
+  constexpr int64_t kCols = 64;
+  const int64_t blocks = (cols + kCols - 1) / kCols;
+#pragma omp parallel for schedule(static) if (R * cols >= kParallelElems)
+  for (int64_t cb = 0; cb < blocks; ++cb) {
+    const int64_t j0 = cb * kCols, j1 = j0 + kCols < cols ? j0 + kCols : cols;
+    for (int64_t r = 0; r < R; ++r) {
+      const T* dzr = dz + r * ld;
+      for (int64_t j = j0; j < j1; ++j) db[j] += dzr[j];
+    }
+  }
+}
+
 // The tape of x after checking that x is a valid Var of the tape's current generation (never
 // dereferences a null tape).
 template <class T>

@@ -37,6 +37,25 @@ void dispatch_head_dims(int64_t Dk, int64_t Dv, F&& f) {
   f(integral_constant<int, 0>{}, integral_constant<int, 0>{});
 }
 
+// A row of scores p (Tk, -inf where masked out) with maximum mx -> its softmax, in place;
+// false, with p all 0, when every score is -inf (nothing to attend to).
+template <class T>
+inline bool softmax_row(T* p, int64_t Tk, T mx) {
+  if (mx == -std::numeric_limits<T>::infinity()) {
+    for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
+    return false;
+  }
+  T sum = 0;
+#pragma omp simd reduction(+ : sum)
+  for (int64_t j = 0; j < Tk; ++j) {
+    p[j] = detail::exp_of(p[j] - mx);  // masked-out scores are -inf: exactly 0
+    sum += p[j];
+  }
+  const T inv = T(1) / sum;
+  for (int64_t j = 0; j < Tk; ++j) p[j] *= inv;
+  return true;
+}
+
 // One (batch, head): q (Tq rows, stride ldq), k (Tk, ldq), v (Tk, ldv), o (Tq, ldv) already
 // offset to this head's columns; p (Tq, Tk) the probabilities; mask/keep (Tq, Tk) or null.
 // DK/DV > 0 fix the head sizes at compile time (0: use dk/dv).
@@ -65,19 +84,10 @@ void attention_forward_bh(const T* q, const T* k, const T* v, T* o, T* P, const 
       mx = std::max(mx, s);
     }
     T* oi = o + i * ldv;
-    if (mx == -std::numeric_limits<T>::infinity()) {  // nothing to attend to
-      for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
+    if (!softmax_row(p, Tk, mx)) {  // nothing to attend to
       for (int64_t e = 0; e < Dv; ++e) oi[e] = T(0);
       continue;
     }
-    T sum = 0;
-#pragma omp simd reduction(+ : sum)
-    for (int64_t j = 0; j < Tk; ++j) {
-      p[j] = detail::exp_of(p[j] - mx);  // masked-out scores are -inf: exactly 0
-      sum += p[j];
-    }
-    const T inv = T(1) / sum;
-    for (int64_t j = 0; j < Tk; ++j) p[j] *= inv;
     // O_i = sum_j P_ij v_j, accumulated in registers when DV is fixed.
     if constexpr (DV > 0) {
       T acc[DV] = {};
@@ -159,24 +169,15 @@ void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T
     T mx = kNegInf;
     for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, p[j]);
     T* oi = o + i * ldv;
-    if (mx == kNegInf) {  // nothing to attend to
-      for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
+    if (!softmax_row(p, Tk, mx)) {  // nothing to attend to
       for (int e = 0; e < DV; ++e) oi[e] = T(0);
       continue;
     }
-    T sum = 0;
-#pragma omp simd reduction(+ : sum)
-    for (int64_t j = 0; j < Tk; ++j) {
-      p[j] = detail::exp_of(p[j] - mx);  // masked-out scores are -inf: exactly 0
-      sum += p[j];
-    }
-    const T inv = T(1) / sum;
     T acc[DV] = {};
     for (int64_t j = 0; j < Tk; ++j) {
-      const T pj = p[j] * inv;
-      p[j] = pj;
+      const T pj = p[j];
       const T* vj = v + j * ldv;
-      #pragma omp simd
+#pragma omp simd
       for (int e = 0; e < DV; ++e) acc[e] += pj * vj[e];
     }
     for (int e = 0; e < DV; ++e) oi[e] = acc[e];
@@ -205,7 +206,7 @@ void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const 
         const T pj = p[j];
         if (pj == T(0)) continue;
         T* dvj = dv + j * ldv;
-        #pragma omp simd
+#pragma omp simd
         for (int e = 0; e < DV; ++e) dvj[e] += pj * doi[e];
       }
     // dS_ij = P_ij (dP_ij - sum_l P_il dP_il), times sc for the q.k products.
@@ -216,7 +217,7 @@ void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const 
         const T g = ds[j];
         if (g == T(0)) continue;
         T* dkj = dk + j * ldq;
-        #pragma omp simd
+#pragma omp simd
         for (int d = 0; d < DK; ++d) dkj[d] += g * qi[d];
       }
     if (dq) {  // dQ_i += sum_j dS_ij k_j.
@@ -224,7 +225,7 @@ void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const 
       for (int64_t j = 0; j < Tk; ++j) {
         const T g = ds[j];
         const T* kj = k + j * ldq;
-        #pragma omp simd
+#pragma omp simd
         for (int d = 0; d < DK; ++d) acc[d] += g * kj[d];
       }
       T* dqi = dq + i * ldq;

@@ -177,19 +177,7 @@ void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
     });
     dz = g;
   }
-  // db (m0) += sum_r dz[r, :m0]: column blocks are disjoint, rows summed in order.
-  if (db) {
-    constexpr int64_t kCols = 64;
-    const int64_t blocks = (m0 + kCols - 1) / kCols;
-#pragma omp parallel for schedule(static) if (R * m0 >= kParallelElems)
-    for (int64_t cb = 0; cb < blocks; ++cb) {
-      const int64_t j0 = cb * kCols, j1 = std::min(m0, j0 + kCols);
-      for (int64_t r = 0; r < R; ++r) {
-        const T* dzr = dz + r * m;
-        for (int64_t j = j0; j < j1; ++j) db[j] += dzr[j];
-      }
-    }
-  }
+  if (db) add_column_sums(dz, m, R, m0, db);  // db (m0) += sum_r dz[r, :m0]
   const T* x = nx.value;
   // The two blocks of dx are disjoint columns, so both take the same beta.
   run_blocks(

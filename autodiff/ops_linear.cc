@@ -209,19 +209,7 @@ void detail::bw_linear(Tape<T>& t, const Node<T>& n) {
     });
     dz = g;
   }
-  // db (out) += sum_r dz[r, :]: column blocks are disjoint, rows summed in order.
-  if (db) {
-    constexpr int64_t kCols = 64;
-    const int64_t blocks = (out + kCols - 1) / kCols;
-#pragma omp parallel for schedule(static) if (R * out >= kParallelElems)
-    for (int64_t cb = 0; cb < blocks; ++cb) {
-      const int64_t j0 = cb * kCols, j1 = std::min(out, j0 + kCols);
-      for (int64_t r = 0; r < R; ++r) {
-        const T* dzr = dz + r * out;
-        for (int64_t j = j0; j < j1; ++j) db[j] += dzr[j];
-      }
-    }
-  }
+  if (db) add_column_sums(dz, out, R, out, db);  // db (out) += sum_r dz[r, :]
   // dx (R, in) += dz W ; dW (out, in) += dz^T x (beta 0 when this is the first contribution).
   if (dx) gemm<T>(false, false, R, in, out, T(1), dz, out, W, in, bx, dx, in);
   if (dW) gemm<T>(true, false, out, in, R, T(1), dz, out, x, in, bw, dW, in);

@@ -299,6 +299,16 @@ void expect_gradcheck(nn::Module<double>& m, const ad::LossFn& loss) {
   EXPECT_TRUE(r.any_nonzero);
 }
 
+// Gradient check of an encoder on 2 sequences of 3 tokens with a 2-dim conditioning vector.
+void gradcheck_encoder(ETransformerEncoder<double>& tr, int in_dim, uint64_t seed) {
+  RowMat X = random_rows(6, in_dim, seed);
+  std::vector<double> cond = {0.2, -0.3, 0.9, 0.4};
+  expect_gradcheck(tr, [&](ad::Tape<double>& t) {
+    return ad::sum(
+        ad::square(tr.forward(t.input(X.data(), {2, 3, in_dim}), t.input(cond.data(), {2, 2}))));
+  });
+}
+
 TEST(GradCheck, ELinearAllIrrepTypes) {
   for (const auto& c : kCases) {
     SCOPED_TRACE(c.group);
@@ -343,12 +353,7 @@ TEST(GradCheck, NormAndMLPAndTransformer) {
     ETransformerEncoder<double> tr(
         in, out, rng,
         {.hidden_copies = 2, .layers = 1, .heads = 2, .mlp_ratio = 2, .tokens = 3, .cond_dim = 2});
-    RowMat X = random_rows(6, in.dim(), 24);
-    std::vector<double> cond = {0.2, -0.3, 0.9, 0.4};
-    expect_gradcheck(tr, [&](ad::Tape<double>& t) {
-      return ad::sum(ad::square(
-          tr.forward(t.input(X.data(), {2, 3, in.dim()}), t.input(cond.data(), {2, 2}))));
-    });
+    gradcheck_encoder(tr, in.dim(), 24);
   }
 }
 
@@ -465,10 +470,7 @@ TEST(GradCheck, C2FusedEMLPAndETransformer) {
     ad::Tape<double> t;
     tr.forward(t.input(X.data(), {2, 3, in.dim()}), t.input(cond.data(), {2, 2}));
     EXPECT_EQ(fused_activations(t), 2);
-    expect_gradcheck(tr, [&](ad::Tape<double>& t) {
-      return ad::sum(ad::square(
-          tr.forward(t.input(X.data(), {2, 3, in.dim()}), t.input(cond.data(), {2, 2}))));
-    });
+    gradcheck_encoder(tr, in.dim(), 55);
   }
 }
 
