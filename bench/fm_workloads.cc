@@ -37,6 +37,7 @@
 
 #include "autodiff/ops.h"
 #include "autodiff/tape.h"
+#include "common/fast_normal.h"
 #include "nn/init.h"
 #include "nn/layers.h"
 #include "nn/optim.h"
@@ -143,14 +144,25 @@ std::unique_ptr<VelocityNet> build(const std::string& key, nn::NormLayer norm, n
   return std::make_unique<FMMLP>(10, 32, 256, rng);
 }
 
-// Fast standard normals for the batch prep: Box-Muller, both outputs used.
+// Standard normals for the batch prep: Box-Muller, both outputs used (sin 2 pi u = cos 2 pi
+// (u - 1/4)), the uniforms drawn first and transformed in a vectorised loop (common/fast_normal.h,
+// as the trainer's noise). The uniforms' buffer is kept across calls (no allocation per step).
 void fill_normal(float* x, int64_t n, nn::Rng& rng) {
-  for (int64_t i = 0; i < n; i += 2) {
-    const double u1 = 1.0 - nn::uniform01(rng), u2 = nn::uniform01(rng);
-    const double r = std::sqrt(-2.0 * std::log(u1)), a = 2.0 * M_PI * u2;
-    x[i] = static_cast<float>(r * std::cos(a));
-    if (i + 1 < n) x[i + 1] = static_cast<float>(r * std::sin(a));
+  static std::vector<double> u;
+  const int64_t pairs = (n + 1) / 2;
+  u.resize(size_t(2 * pairs));
+  for (int64_t i = 0; i < pairs; ++i) {
+    u[size_t(i)] = 1.0 - nn::uniform01(rng);
+    u[size_t(pairs + i)] = nn::uniform01(rng);
   }
+  const double* u1 = u.data();
+  const double* u2 = u.data() + pairs;
+  for (int64_t i = 0; i < n / 2; ++i) {
+    const double r = std::sqrt(-2.0 * symflow::fast_log(u1[i]));
+    x[2 * i] = static_cast<float>(r * symflow::fast_cos_2pi(u2[i]));
+    x[2 * i + 1] = static_cast<float>(r * symflow::fast_cos_2pi(u2[i] - 0.25));
+  }
+  if (n % 2) x[n - 1] = static_cast<float>(symflow::fast_box_muller(u1[pairs - 1], u2[pairs - 1]));
 }
 
 double median(std::vector<double> v) {
