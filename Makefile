@@ -25,7 +25,8 @@ demo: build
 	$(BUILD)/experiments/symflow reproduce table1 --budget $(BUDGET) --out $(OUT)
 
 bench: build
-	$(BUILD)/bench/fm_workloads
+	$(BUILD)/bench/bench_fm_workloads --threads 2
+	$(BUILD)/bench/flowmatch_train_step
 
 format:
 	find autodiff nn equivariance flowmatch sims experiments bench tests -name '*.h' -o -name '*.cc' | xargs clang-format -i
