@@ -34,8 +34,6 @@ using detail::input;
 
 namespace {
 
-constexpr double kInvSqrt2 = 0.70710678118654752440;
-
 // The two blocks' GEMMs are independent and (for regular features) of the same size. On two
 // threads each block runs on its own thread (one single-threaded GEMM each: a GEMM called inside a
 // parallel region runs on its caller's thread) instead of both GEMMs splitting each of two
@@ -62,7 +60,7 @@ void run_blocks(int64_t macs, A&& block0, B&& block1) {
 // In place on one row z (2m): the activation in the regular basis (see the file comment).
 template <Act A, class T>
 inline void regular_act_row(const T* z, T* y, int64_t m) {
-  const T h = T(kInvSqrt2);
+  const T h = T(detail::kInvSqrt2);
 #pragma omp simd
   for (int64_t c = 0; c < m; ++c) {
     const T t = z[c], s = z[m + c];
@@ -154,7 +152,7 @@ void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
   if (nd.act != Act::kNone) {
     T* g = t.scratch(R * m);
     const T* z = nd.aux;
-    const T h = T(kInvSqrt2);
+    const T h = T(detail::kInvSqrt2);
     dispatch_act(nd.act, [&](auto tag) {
       constexpr Act A = decltype(tag)::value;
 #pragma omp parallel for schedule(static) if (R * m >= kParallelElems)

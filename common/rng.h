@@ -41,15 +41,10 @@ inline double uniform(Rng& rng, double lo, double hi) { return lo + (hi - lo) * 
 
 // A standard normal draw (Box-Muller on two uniform draws; the second value is discarded so each
 // call consumes exactly two draws).
-// box_muller(u1, u2) is its transform of u1 in (0, 1] and u2 in [0, 1), for callers that draw
-// the uniforms first and transform them later (in parallel) with the same result.
-inline double box_muller(double u1, double u2) {
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
-}
 inline double standard_normal(Rng& rng) {
   const double u1 = 1.0 - uniform01(rng);  // (0, 1]: log is finite
   const double u2 = uniform01(rng);
-  return box_muller(u1, u2);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
 }
 
 inline double normal(Rng& rng, double mean, double stddev) {

@@ -76,13 +76,10 @@ ELinear<T>::ELinear(const Representation& in, const Representation& out, nn::Rng
 
 template <class T>
 ad::Var<T> ELinear<T>::forward(ad::Var<T> x) const {
+  if (c2_) return c2_forward(x, ad::Act::kNone);
   const ad::Shape shape = x.shape();
   ad::Var<T> rows = rows_of(x, in_->dim(), who_);
   ad::Tape<T>& tape = *x.tape;
-  if (c2_)
-    return unrows(ad::c2_linear(rows, tape.param(*blocks_[0].coef), tape.param(*blocks_[1].coef),
-                                bias_ ? tape.param(*bias_) : ad::Var<T>{}),
-                  shape);
   const int64_t R = rows.shape()[0];
   // Per-irrep outputs, at most one per irrep of the output: on the stack for groups of up to
   // kInline irreps (C2 has 2; no allocation per call), on the heap beyond. Nothing per call lives
@@ -187,12 +184,16 @@ ad::Var<T> ELinear<T>::forward_act(ad::Var<T> x, const EPointwise<T>& act) const
   if (!c2_ || act.act() == ad::Act::kNone || &act.basis() != out_.get() ||
       !out_->is_c2_hadamard())
     return act.forward(forward(x));
-  const ad::Shape shape = x.shape();
+  return c2_forward(x, act.act());
+}
+
+template <class T>
+ad::Var<T> ELinear<T>::c2_forward(ad::Var<T> x, ad::Act act) const {
   ad::Var<T> rows = rows_of(x, in_->dim(), who_);
   ad::Tape<T>& tape = *x.tape;
   return unrows(ad::c2_linear(rows, tape.param(*blocks_[0].coef), tape.param(*blocks_[1].coef),
-                              bias_ ? tape.param(*bias_) : ad::Var<T>{}, act.act()),
-                shape);
+                              bias_ ? tape.param(*bias_) : ad::Var<T>{}, act),
+                x.shape());
 }
 
 // ---- EPointwise ----------------------------------------------------------------------------

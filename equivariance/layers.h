@@ -82,6 +82,7 @@ class ELinear : public nn::UnaryModule<T> {
   std::vector<Block> blocks_;              // irreps present in both
   ad::Param<T>* bias_ = nullptr;           // (M_0 of out)
   bool c2_ = false;                        // see is_c2_fused()
+  ad::Var<T> c2_forward(ad::Var<T> x, ad::Act act) const;  // the one ad::c2_linear op
   std::string who_;                        // for error messages
   Eigen::MatrixXd fourier_weight() const;  // out.dim x in.dim in Fourier coordinates
 

@@ -10,6 +10,7 @@
 
 #include "sims/pusht.h"
 #include "sims/registry.h"
+#include "tests/sims/pusht_mirror.h"
 
 namespace symflow::sims {
 namespace {
@@ -316,26 +317,12 @@ TEST(PushTExpert, SucceedsOnAHandfulOfSeeds) {
 
 TEST(PushTExpert, IsMirrorEquivariantAndVaried) {
   // The g_r expert from the same seed acts as the mirror of the e expert (to float rounding).
-  PushTEnv e(false), g(false);
-  e.reset(21, MirrorSide::kE);
-  g.reset(21, MirrorSide::kGr);
-  PushTExpert xe, xg;
-  xe.reset(e, 21);
-  xg.reset(g, 21);
-  const auto ra = e.act_reflection();
-  double worst = 0;
-  for (int t = 0; t < 60; ++t) {
-    double a[2], b[2], rb[2];
-    xe.act(e, a);
-    xg.act(g, b);
-    ra.apply(a, rb);
-    worst = std::max(worst, std::hypot(b[0] - rb[0], b[1] - rb[1]));
-    e.step(a);
-    g.step(b);
-  }
-  EXPECT_LT(worst, 0.5);
+  int played = 0;
+  EXPECT_LT(closed_loop_mirror_deviation<PushTExpert>(21, 60, &played), 0.5);
+  EXPECT_EQ(played, 60);  // all 60 steps compared: neither episode ended before
   // Seeded variation: the same start with another expert seed gives another trajectory.
-  PushTEnv e2(false);
+  PushTEnv e(false), e2(false);
+  PushTExpert xe, xg;
   e2.reset(21, MirrorSide::kE);
   e.reset(21, MirrorSide::kE);
   xe.reset(e, 21);

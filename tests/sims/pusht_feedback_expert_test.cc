@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "sims/pusht.h"
+#include "tests/sims/pusht_mirror.h"
 
 namespace symflow::sims {
 namespace {
@@ -44,24 +45,9 @@ TEST(PushTFeedbackExpert, SucceedsOnAHandfulOfSeeds) {
 
 TEST(PushTFeedbackExpert, IsMirrorEquivariant) {
   // Closed loop in both worlds: the g_r expert's action is the reflection of the e expert's.
-  const auto ra = PushTEnv(false).act_reflection();
   double worst = 0;
-  for (uint64_t seed = 30; seed < 36; ++seed) {
-    PushTEnv e(false), g(false);
-    e.reset(seed, MirrorSide::kE);
-    g.reset(seed, MirrorSide::kGr);
-    PushTFeedbackExpert xe, xg;
-    xe.reset(e, seed);
-    xg.reset(g, seed);
-    for (int t = 0; t < 100; ++t) {
-      double a[2], b[2], rb[2];
-      xe.act(e, a);
-      xg.act(g, b);
-      ra.apply(a, rb);
-      worst = std::max(worst, std::hypot(b[0] - rb[0], b[1] - rb[1]));
-      if (e.step(a).done || g.step(b).done) break;
-    }
-  }
+  for (uint64_t seed = 30; seed < 36; ++seed)
+    worst = std::max(worst, closed_loop_mirror_deviation<PushTFeedbackExpert>(seed, 100));
   EXPECT_LT(worst, 0.5);
 }
 
