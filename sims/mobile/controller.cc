@@ -46,6 +46,7 @@ WholeBodyController::WholeBodyController(const mjModel* m, ControllerOptions opt
     : m_(m), kin_(mj_makeData(m)), opt_(opt), jac_(6 * m->nv) {
   for (int h = 0; h < 2; ++h) {
     site_[h] = mj_name2id(m, mjOBJ_SITE, tcp_site_name(h));
+    shoulder_[h] = mj_name2id(m, mjOBJ_BODY, h == 0 ? "l_link1" : "r_link1");
     if (site_[h] < 0)
       throw std::invalid_argument(std::string("WholeBodyController: model has no site '") +
                                   tcp_site_name(h) + "'");
@@ -62,6 +63,12 @@ void WholeBodyController::reset(const double* qpos_robot) {
 }
 
 void WholeBodyController::set_action(const double* a, const double* base) {
+  // The base's targets stay on a leash of the measured base pose: a base held back (by the
+  // table it drove against) must not let the solve believe the hands are where they are not.
+  for (int i = 0; i < 3; ++i) {
+    const double leash = i < 2 ? opt_.base_leash : opt_.base_yaw_leash;
+    q_des_[i] = base[i] + std::clamp(q_des_[i] - base[i], -leash, leash);
+  }
   const double c = std::cos(base[2]), s = std::sin(base[2]);
   // Base frame -> world: p_w = (x, y, 0) + Rz p_b; R_w = Rz R_b.
   const double rz[9] = {c, -s, 0, s, c, 0, 0, 0, 1};
@@ -91,9 +98,9 @@ struct WholeBodyController::Step {
   using Vec = Eigen::Matrix<double, kIkJoints, 1>;
   Mat J;                           // position rows, then rotation rows (times rot_weight), per hand
   Eigen::Matrix<double, 12, 1> e;  // pose errors capped to the speed limits
-  double emax = 0;  // largest uncapped pose error of the two hands (m, + 0.1 m per rad)
   Vec d, post;      // damping diagonal; posture step towards the nominal posture
-  double base_gain = 0;
+  double reach_excess = 0;  // how far (m) a hand target lies outside the comfortable band
+  double base_gain = 0;     // 0: the base stays; 1: it takes part at its base cost
   Vec dq;  // the joint step
 };
 
@@ -113,7 +120,6 @@ void WholeBodyController::linearize_hands(double dt, Step& s) {
 
   Step::Mat& J = s.J;
   Eigen::Matrix<double, 12, 1>& e = s.e;
-  double emax = 0;
   double* jp = jac_.data();
   double* jr = jac_.data() + 3 * m_->nv;
   for (int h = 0; h < 2; ++h) {
@@ -123,6 +129,9 @@ void WholeBodyController::linearize_hands(double dt, Step& s) {
         J(6 * h + r, k) = jp[r * m_->nv + ik_joint(k)];
         J(6 * h + 3 + r, k) = opt_.rot_weight * jr[r * m_->nv + ik_joint(k)];
       }
+    const double* sh = kin_->xpos + 3 * shoulder_[h];
+    const double dist = std::hypot(target_[h].pos[0] - sh[0], target_[h].pos[1] - sh[1]);
+    s.reach_excess = std::max({s.reach_excess, dist - opt_.reach_far, opt_.reach_near - dist});
     const double* xp = kin_->site_xpos + 3 * site_[h];
     const double* xr = kin_->site_xmat + 9 * site_[h];
     double ep[3] = {target_[h].pos[0] - xp[0], target_[h].pos[1] - xp[1],
@@ -135,7 +144,6 @@ void WholeBodyController::linearize_hands(double dt, Step& s) {
     const double np = std::sqrt(ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2]);
     const double nw = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     last_err_[h] = np;
-    emax = std::max(emax, np + 0.1 * nw);
     const double sp = np > opt_.max_lin_speed * dt ? opt_.max_lin_speed * dt / np : 1.0;
     const double sw = nw > opt_.max_ang_speed * dt ? opt_.max_ang_speed * dt / nw : 1.0;
     for (int r = 0; r < 3; ++r) {
@@ -143,13 +151,12 @@ void WholeBodyController::linearize_hands(double dt, Step& s) {
       e(6 * h + 3 + r) = opt_.rot_weight * sw * w[r];
     }
   }
-  s.emax = emax;
 }
 
 void WholeBodyController::add_damping_and_posture(double dt, Step& s) const {
   // Damping with the cost on base motion; the posture step, towards the nominal arm posture
   // and lift, is projected onto the (damped) null space of the task:
-  //   dq = A⁻¹ Jᵀ e + (p - A⁻¹ Jᵀ J p),  A = JᵀJ + D,  p = β dt (q_nom - q_des).
+  //   dq = A⁻¹ Jᵀ e + (p - Aa⁻¹ Jaᵀ Ja p),  A = JᵀJ + D,  p = β dt (q_nom - q_des).
   s.d = Step::Vec::Constant(opt_.damping);
   s.post = Step::Vec::Zero();
   s.d(0) += opt_.base_cost, s.d(1) += opt_.base_cost, s.d(2) += opt_.base_yaw_cost;
@@ -158,12 +165,20 @@ void WholeBodyController::add_damping_and_posture(double dt, Step& s) const {
     const double qn = k == 3 ? opt_.nominal_lift : nom[(k - 4) % 7];
     s.post(k) = opt_.posture_gain * dt * (qn - q_des_[ik_joint(k)]);
   }
-  // The base joins in only while a hand target is out of the arms' reach (the pose error of
-  // q_des above base_deadband). Without this, any residual error (a joint limit, an
-  // infeasible orientation) would move the base a little every control step and, as the
-  // targets are given in the base frame, it would creep forever.
-  s.base_gain = std::clamp((s.emax - opt_.base_deadband) / opt_.base_deadband, 0.0, 1.0);
-  if (!opt_.base_enabled) s.base_gain = 0;
+  // The differential-drive base: column 0 is the forward motion (along the heading of q_des),
+  // column 1 (sideways) does not exist, column 2 is the yaw.
+  const double c = std::cos(q_des_[kBaseYaw]), sn = std::sin(q_des_[kBaseYaw]);
+  s.J.col(0) = c * s.J.col(0) + sn * s.J.col(1);
+  s.J.col(1).setZero();
+  // The cost of base motion depends on where the targets are: prohibitive while both lie
+  // within the arms' comfortable reach (horizontally between reach_near and reach_far from
+  // their shoulders), falling to base_cost over the next reach_blend metres either way. So the base drives only towards a
+  // target the arms cannot comfortably reach, and a residual pose error the arms cannot remove
+  // (a joint limit, an unreachable orientation) never moves it: with targets given in the base
+  // frame it would otherwise creep without end.
+  const double x = s.reach_excess / opt_.reach_blend;
+  const double w = std::clamp(x, 0.0, 1.0);
+  s.base_gain = opt_.base_enabled ? w * w * (3 - 2 * w) : 0.0;
   s.J.leftCols<3>() *= s.base_gain;
 }
 
@@ -190,7 +205,7 @@ void WholeBodyController::solve_within_limits(Step& s) const {
     A.diagonal() += s.d;
     Vec sol = A.ldlt().solve(Jf.transpose() * ef);
     // The posture step is projected with the base columns removed, so that it never moves
-    // the base (a posture the task cannot reach would otherwise make the base creep).
+    // the base.
     Mat Ja = Jf;
     Ja.leftCols<3>().setZero();
     Sq Aa = Ja.transpose() * Ja;
@@ -201,7 +216,10 @@ void WholeBodyController::solve_within_limits(Step& s) const {
       if (fixed[k]) continue;
       dq(k) = sol(k);
       const int j = ik_joint(k);
-      if (k < 3) dq(k) *= s.base_gain;
+      if (k < 3) {  // the base has no limits
+        dq(k) *= s.base_gain;
+        continue;
+      }
       if (m_->jnt_limited[j]) {
         const double lo = m_->jnt_range[2 * j], hi = m_->jnt_range[2 * j + 1];
         if (q_des_[j] + dq(k) > hi) dq(k) = hi - q_des_[j], fixed[k] = true, changed = true;
@@ -214,10 +232,15 @@ void WholeBodyController::solve_within_limits(Step& s) const {
 
 void WholeBodyController::integrate(double dt, const Step& s, double* ctrl) {
   // Speed caps per joint, then integrate.
-  for (int k = 0; k < kIkJoints; ++k) {
-    const double cap = k < 2
-                           ? opt_.max_base_speed * dt
-                           : (k == 2 ? 0.5 * opt_.max_joint_speed * dt : opt_.max_joint_speed * dt);
+  // The base as a unicycle: the forward step along the heading at the step's start, then the
+  // turn (no sideways motion).
+  const double fwd = std::clamp(s.dq(0), -opt_.max_base_speed * dt, opt_.max_base_speed * dt);
+  const double heading = q_des_[kBaseYaw];
+  q_des_[kBaseX] += fwd * std::cos(heading);
+  q_des_[kBaseY] += fwd * std::sin(heading);
+  q_des_[kBaseYaw] += std::clamp(s.dq(2), -opt_.max_base_yaw_speed * dt, opt_.max_base_yaw_speed * dt);
+  for (int k = 3; k < kIkJoints; ++k) {
+    const double cap = opt_.max_joint_speed * dt;
     const int j = ik_joint(k);
     q_des_[j] += std::clamp(s.dq(k), -cap, cap);
     if (m_->jnt_limited[j])

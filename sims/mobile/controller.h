@@ -1,8 +1,9 @@
 // Whole-body differential-IK controller of the bimanual mobile manipulator.
 //
 // The policy's 20-D action (per hand: target position 3, 6-D orientation 6, gripper 1, in the
-// robot base frame) is tracked by damped least squares over the 18 joints base x / y / yaw,
-// torso lift and the two arms. The solve integrates joint targets on a kinematics-only copy of
+// robot base frame) is tracked by damped least squares over the differential-drive base
+// (forward motion along its heading and yaw; it cannot move sideways), the torso lift and the
+// two arms. The solve integrates joint targets on a kinematics-only copy of
 // the robot (q_des) and sends q_des to the position actuators, so a pad commanded inside an
 // object keeps squeezing it (a "current position + step" command would cap the force).
 //
@@ -11,7 +12,9 @@
 // with J (12 x 18) the tool-centre Jacobians of both hands (position rows, then rotation rows
 // scaled by rot_weight), e the pose errors capped to max speeds times dt, D the damping
 // (larger on the base: the cost on base motion) and p the posture step projected onto the
-// damped null space of the task. Joints that would leave their limits are fixed at the limit and
+// damped null space of the task without the base. The base columns are weighted by how far the
+// targets lie outside the arms' comfortable reach (a band of horizontal distances from the
+// shoulders): inside it the base stays, so a residual error never makes it creep. Joints that would leave their limits are fixed at the limit and
 // the rest is solved again. Everything is symmetric under the reflection (equal left/right weights,
 // a mirror-invariant nominal posture), so mirrored targets from a mirrored state give mirrored
 // joint targets up to rounding.
@@ -39,15 +42,21 @@ inline constexpr std::array<double, 7> kNominalArmDown = {0.0, -0.3, 0.0, 1.9, 0
 struct ControllerOptions {
   double damping = 1e-4;           // λ² on every joint
   double base_cost = 0.3;          // extra λ² on base x and y (m² per m² of error)
-  double base_yaw_cost = 0.3;      // extra λ² on the base yaw
+  double base_yaw_cost = 2.0;      // extra λ² on the base yaw
   bool base_enabled = true;        // false: base x, y, yaw stay where reset() put them
-  double base_deadband = 0.01;     // pose error (m) below which the base does not move
+  // The arms' comfortable reach: while both targets lie horizontally between reach_near and
+  // reach_far (m) from their shoulders the base stays; beyond the band by reach_blend or more
+  // it takes part at base_cost (smoothly in between).
+  double reach_near = 0.40, reach_far = 0.6, reach_blend = 0.05;
   double rot_weight = 0.3;         // weight of the orientation rows (m per rad)
   double posture_gain = 0.5;       // β: posture error corrected per second, in the null space
   double max_lin_speed = 0.6;      // tool-centre target speed cap (m/s)
   double max_ang_speed = 2.0;      // tool orientation speed cap (rad/s)
   double max_joint_speed = 2.0;    // arm and lift joint speed cap (rad/s or m/s)
-  double max_base_speed = 0.5;     // base x, y speed cap (m/s); yaw uses max_joint_speed / 2
+  double max_base_speed = 0.5;     // base forward speed cap (m/s)
+  double max_base_yaw_speed = 1.0; // base yaw rate cap (rad/s)
+  double base_leash = 0.06;        // largest base target offset from the measured base (m)
+  double base_yaw_leash = 0.1;     // and in yaw (rad), reapplied every control step
   double max_finger_speed = 0.12;  // finger target speed (m/s)
   // Nominal posture of the posture term (equal for both arms, so mirror-invariant) and lift.
   std::array<double, 7> nominal_arm = kNominalArmForward;
@@ -108,7 +117,7 @@ class WholeBodyController {
   const mjModel* m_;
   mjData* kin_;  // kinematics-only copy (qpos = q_des)
   ControllerOptions opt_;
-  int site_[2];
+  int site_[2], shoulder_[2];
   std::array<double, kRobotJoints> q_des_{};
   HandTarget target_[2];
   double last_err_[2] = {0, 0};

@@ -78,6 +78,10 @@ struct Phase {
   Pose goal[2];
   double grip[2] = {1, 1};
   double duration = 1.0;
+  // After its duration the phase waits (at most `settle_max` s) until both tool centres are
+  // within `settle_tol` (m) of their goals: a goal beyond the arms' reach is reached only once
+  // the base has driven up to it.
+  double settle_tol = 0, settle_max = 0;
 };
 
 class ScriptedExpert : public Expert {
@@ -112,9 +116,10 @@ class ScriptedExpert : public Expert {
       started_ = true;
       next_phase(o);
     }
-    // Advance through finished phases.
+    // Advance through finished phases (a settling phase also waits for the hands).
     while (phase_ >= 0 && t_ >= cur_.duration) {
-      t_ -= cur_.duration;
+      if (t_ < cur_.duration + cur_.settle_max && !settled(o)) break;
+      t_ = cur_.settle_max > 0 ? 0.0 : t_ - cur_.duration;
       next_phase(o);
     }
     if (phase_ >= 0) {
@@ -149,6 +154,13 @@ class ScriptedExpert : public Expert {
   virtual bool replan(int /*phase*/) const { return false; }
 
   double U(double lo, double hi) { return symflow::uniform(rng_, lo, hi); }
+  // Starts the plan again from its first phase, from where the hands are commanded now (a
+  // recovery: the plan's goals are computed from the observation when each phase starts).
+  void restart(const double* o) {
+    phase_ = -1;
+    t_ = 0;
+    next_phase(o);
+  }
   // Keep a hand where it is currently commanded.
   Pose hold(int h) const { return cmd_[h]; }
 
@@ -170,6 +182,12 @@ class ScriptedExpert : public Expert {
     }
   }
 
+  bool settled(const double* o) const {
+    for (int h = 0; h < 2; ++h)
+      if ((hand_pose(o, h).p - cur_.goal[h].p).norm() > cur_.settle_tol) return false;
+    return true;
+  }
+
   bool mirror_ = false, started_ = false;
   eq::SignedPerm obs_refl_, act_refl_;
   Rng rng_;
@@ -183,14 +201,14 @@ class ScriptedExpert : public Expert {
 class BoxLiftExpert : public ScriptedExpert {
  protected:
   void seeded() override {
-    clearance_ = U(0.05, 0.08), dz_ = U(-0.02, 0.02), along_ = U(-0.015, 0.015);
-    depth_ = U(0.014, 0.02), lift_ = U(0.21, 0.26);
+    clearance_ = U(0.05, 0.08), dz_ = U(-0.03, 0.0), along_ = U(-0.015, 0.015);
+    depth_ = U(0.018, 0.024), lift_ = U(0.21, 0.26);
     for (double& s : speed_) s = U(0.85, 1.2);
   }
-  bool replan(int phase) const override { return phase <= 1; }
+  bool replan(int phase) const override { return phase >= 1 && phase <= 2; }
   bool plan(int phase, const double* o, Phase& ph) override {
-    const auto& hb = BoxLiftSpec::half;
-    if (phase <= 2) {
+    const double hb[3] = {o[29], o[30], o[31]};  // the box's half sizes (observed)
+    if (phase <= 3) {
       // Box geometry from the observation: centre, face normal u (towards +y), long axis v
       // (away from the robot).
       c_ = Vec3(o[20], o[21], o[22]);
@@ -216,23 +234,33 @@ class BoxLiftExpert : public ScriptedExpert {
       }
     };
     switch (phase) {
-      case 0:  // above the two side faces, clear of the box top
+      case 0:  // up, clear of the box top, where the hands are
+        for (int h = 0; h < 2; ++h) {
+          ph.goal[h] = cmd_[h];
+          ph.goal[h].p.z() = std::max(cmd_[h].p.z(), c_.z() + hb[2] + 0.12);
+          ph.grip[h] = 0;
+        }
+        ph.duration = 0.8 * speed_[0];
+        return true;
+      case 1:  // above the two side faces, clear of the box top
         side(clearance_, hb[2] + 0.09);
         ph.duration = 2.2 * speed_[0];
+        ph.settle_tol = 0.03, ph.settle_max = 6;
         return true;
-      case 1:  // down beside the faces
+      case 2:  // down beside the faces
         side(clearance_, dz_);
         ph.duration = 1.0 * speed_[1];
+        ph.settle_tol = 0.015, ph.settle_max = 2;
         return true;
-      case 2:  // squeeze: pads 1.4-2 cm inside the faces
+      case 3:  // squeeze: pads 1.4-2 cm inside the faces
         side(-depth_, dz_);
         ph.duration = 1.0 * speed_[2];
         return true;
-      case 3:  // let the squeeze build up
+      case 4:  // let the squeeze build up
         side(-depth_, dz_);
         ph.duration = 0.5;
         return true;
-      case 4:  // lift
+      case 5:  // lift
         side(-depth_, dz_ + lift_);
         ph.duration = 2.0 * speed_[3];
         return true;
@@ -254,6 +282,7 @@ class CabinetExpert : public ScriptedExpert {
     pre_ = U(0.11, 0.15), dz_ = U(-0.02, 0.02), omega_ = U(0.4, 0.55), final_ = U(1.2, 1.35);
     for (double& s : speed_) s = U(0.85, 1.2);
     pulling_ = false;
+    retries_ = 0;
   }
   // Door frame yaw (base frame) from the handle and hinge positions.
   static double door_yaw(const double* o) {
@@ -271,17 +300,20 @@ class CabinetExpert : public ScriptedExpert {
       case 0:  // in front of the handle, gripper open
         g.p = handle - pre_ * n + Vec3(0, 0, dz_);
         ph.goal[1] = g, ph.grip[1] = 1, ph.duration = 2.0 * speed_[0];
+        ph.settle_tol = 0.02, ph.settle_max = 6;
         return true;
       case 1:  // fingers around the bar
         g.p = handle + Vec3(0, 0, dz_);
         ph.goal[1] = g, ph.grip[1] = 1, ph.duration = 1.0 * speed_[1];
+        ph.settle_tol = 0.01, ph.settle_max = 2;
         return true;
       case 2:  // close
         ph.grip[1] = 0, ph.duration = 0.7 * speed_[2];
         return true;
       case 3:  // pull along the arc (track() drives the right hand)
         pulling_ = true;
-        theta_cmd_ = o[26];
+        theta_cmd_ = best_theta_ = o[26];
+        stalled_ = 0;
         ph.grip[1] = 0, ph.duration = 1e9;
         return true;
       default:
@@ -291,6 +323,17 @@ class CabinetExpert : public ScriptedExpert {
   void track(const double* o) override {
     if (!pulling_) return;
     const double theta = o[26];
+    // A slipped grasp: the door has not moved by 0.02 rad in the last second of pulling. Let
+    // go, back off and grasp the handle again where it is now (twice at most).
+    if (theta > best_theta_ + 0.02) best_theta_ = theta, stalled_ = 0;
+    stalled_ += dt_;
+    if (stalled_ > 1.0 && retries_ < 2 && theta < CabinetSpec::goal) {
+      ++retries_;
+      pulling_ = false;
+      grip_[1] = 1;
+      restart(o);
+      return;
+    }
     theta_cmd_ = std::min({theta_cmd_ + omega_ * dt_, theta + 0.15, final_});
     const Vec3 handle(o[20], o[21], o[22]), hinge(o[23], o[24], o[25]);
     const double ahead = theta_cmd_ - theta;
@@ -302,6 +345,8 @@ class CabinetExpert : public ScriptedExpert {
 
  private:
   double pre_ = 0, dz_ = 0, omega_ = 0, final_ = 0, theta_cmd_ = 0;
+  double best_theta_ = 0, stalled_ = 0;
+  int retries_ = 0;
   double speed_[3] = {1, 1, 1};
   bool pulling_ = false;
 };
@@ -331,6 +376,12 @@ class ReachExpert : public ScriptedExpert {
     ph.duration = 0.5 * duration_;
     return true;
   }
+  // After the plan: keep the hands on the targets (they are fixed in the world, so their
+  // base-frame position moves while the base does).
+  void track(const double* o) override {
+    if (phase_ != -2) return;
+    for (int h = 0; h < 2; ++h) cmd_[h].p = Vec3(o[20 + 3 * h], o[21 + 3 * h], o[22 + 3 * h]);
+  }
 
  private:
   double duration_ = 2;
@@ -355,7 +406,7 @@ class CanInBowlExpert : public ScriptedExpert {
     Pose& g = ph.goal[0];
     g.R = R;
     const double lift_z = can_.z() + dz_ + over_;
-    const double place_z = bowl.z() + S::bowl_floor + 0.015 + S::can_half_height + dz_;
+    const double place_z = bowl.z() + S::bowl_floor + 0.015 + o[33] + dz_;  // o[33]: half height
     switch (phase) {
       case 0:
         g.p = can_ - pre_ * Vec3::UnitX() + Vec3(0, 0, dz_ + 0.03);

@@ -1,6 +1,7 @@
 // MobileEnv: the shared part of every bimanual mobile-manipulation task.
 #include "sims/mobile/mobile_env.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -83,17 +84,24 @@ void MobileEnv::reset(uint64_t seed, MirrorSide config) {
   mjModel* m = model_.get();
   mj_resetData(m, data_);
   warn_seen_.fill(0);
-  // Home pose: base at the origin, lift and both arms at the controller's nominal posture,
-  // grippers open. It is its own mirror image.
+  // The start: the home pose (base at the origin, the task's lift and arm posture, grippers
+  // open; its own mirror image), varied by the task's start spread; then the task's objects.
   double* q = data_->qpos;
-  q[kLift] = home_lift();
+  Rng rng(seed * 0x9E3779B97F4A7C15ull + 0x5DEECE66Dull);
+  const StartSpread sp = start_spread();
+  q[kBaseX] = uniform(rng, sp.x_lo, sp.x_hi);
+  q[kBaseY] = uniform(rng, -sp.y, sp.y);
+  q[kBaseYaw] = uniform(rng, -sp.yaw, sp.yaw);
+  q[kLift] = sp.lift_lo < 0 ? home_lift() : uniform(rng, sp.lift_lo, sp.lift_hi);
+  q[kLift] = std::clamp(q[kLift], 0.0, kLiftMax);
   const std::array<double, 7> home = home_arm();
   for (int h = 0; h < 2; ++h) {
-    for (int k = 0; k < kArmJoints; ++k) q[kArmStart[h] + k] = home[k];
+    for (int k = 0; k < kArmJoints; ++k)
+      q[kArmStart[h] + k] =
+          std::clamp(home[k] + uniform(rng, -sp.arm, sp.arm), kArmLo[k], kArmHi[k]);
     q[kFingerStart[h]] = q[kFingerStart[h] + 1] = kFingerMax;
   }
   std::fill(task_state_.begin(), task_state_.end(), 0.0);
-  Rng rng(seed * 0x9E3779B97F4A7C15ull + 0x5DEECE66Dull);
   sample(rng);
   if (config == MirrorSide::kGr) {
     std::vector<double> tmp(m->nq);

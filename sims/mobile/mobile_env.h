@@ -39,6 +39,16 @@ inline constexpr int kSubsteps = 50;
 inline constexpr double kHomeLift = 0.2;
 inline constexpr std::array<double, 7> kHomeArm = {0.0, 1.5, 3.14159265358979, 2.3, 0.0, -0.8, 0.0};
 
+// The robot's start at reset, drawn uniformly per episode in e (g_r: the mirror image of the
+// draw): base position (x in [x_lo, x_hi], y in [-y, y]) and heading ([-yaw, yaw]) in the world,
+// torso lift in [lift_lo, lift_hi] (clamped to the joint range; lift_lo < 0 means "the task's home
+// lift"), and every arm joint of either arm independently home +- arm (rad, within its limits).
+struct StartSpread {
+  double x_lo = 0, x_hi = 0, y = 0, yaw = 0;
+  double lift_lo = -1, lift_hi = -1;
+  double arm = 0;
+};
+
 // The reflection on one hand block of 10 (pos 3, 6-D orientation 6, gripper 1) placed at
 // `offset` of the other hand: used to build obs and act reflections.
 void append_hand_reflection(eq::SignedPerm& p, int at, int from);
@@ -92,6 +102,9 @@ class MobileEnv : public Env {
   // Arm joints (equal for both arms) and lift of the home pose at reset.
   virtual std::array<double, 7> home_arm() const { return kHomeArm; }
   virtual double home_lift() const { return kHomeLift; }
+  // How the robot's start varies around the home pose at the origin (uniform draws; see
+  // reset()). The default: no variation.
+  virtual StartSpread start_spread() const { return {}; }
   virtual void bind() = 0;  // look up body / joint ids in model_
   // Names of the task's observation entries and their reflection (indices local to them).
   virtual std::vector<std::string> extra_obs_names() const = 0;

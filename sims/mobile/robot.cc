@@ -100,7 +100,7 @@ std::string robot_body_xml() {
   out += "<joint name=\"base_yaw\" type=\"hinge\" axis=\"0 0 1\" damping=\"100\"/>";
   out += "<inertial pos=\"0 0 0.2\" mass=\"40\" diaginertia=\"1.0 1.0 1.46\"/>";
   // The base floats 5 cm above the floor: it has no vertical degree of freedom, so no floor
-  // contact is needed (or wanted: it would add friction to the holonomic base).
+  // contact is needed (or wanted: the drive is modelled by the controller, see controller.h).
   out += "<geom type=\"cylinder\" pos=\"0 0 0.2\" size=\"" + num(kBaseRadius) +
          " 0.15\" rgba=\"0.35 0.35 0.4 1\" class=\"robot\"/>";
   out += "<body name=\"torso\" pos=\"-0.05 0 0.35\">";
@@ -130,11 +130,14 @@ std::string robot_actuator_xml() {
   pos("base_y", 4000, "");
   pos("base_yaw", 1500, "");
   pos("lift", 6000, "0 " + num(kLiftMax));
+  // Arm gains of the published TIAGo++ position-controlled model (N m / rad).
+  const double kp_arm[7] = {250, 1500, 600, 1000, 80, 80, 80};
   for (const char* p : {"l_", "r_"}) {
     for (int k = 0; k < 7; ++k)
-      pos(std::string(p) + "j" + std::to_string(k + 1), 200, num(kArmLo[k]) + " " + num(kArmHi[k]));
-    pos(std::string(p) + "fa", 200, "0 " + num(kFingerMax));
-    pos(std::string(p) + "fb", 200, "0 " + num(kFingerMax));
+      pos(std::string(p) + "j" + std::to_string(k + 1), kp_arm[k],
+          num(kArmLo[k]) + " " + num(kArmHi[k]));
+    pos(std::string(p) + "fa", 500, "0 " + num(kFingerMax));
+    pos(std::string(p) + "fb", 500, "0 " + num(kFingerMax));
   }
   return out;
 }

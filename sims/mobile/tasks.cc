@@ -68,43 +68,67 @@ class BoxLiftEnv : public MobileEnv {
   }
   std::array<double, 7> home_arm() const override { return kNominalArmDown; }
   double home_lift() const override { return kLiftMax; }  // hands start above the box
+  // The robot starts 10-35 cm further back than where it works, up to 6 cm to either side,
+  // turned up to 0.3 rad, the torso 25-35 cm up, every arm joint within 0.15 rad of home.
+  StartSpread start_spread() const override { return {-0.35, -0.10, 0.06, 0.25, 0.25, 0.35, 0.15}; }
   void bind() override {
     table_ = mj_name2id(model_.get(), mjOBJ_BODY, "table");
     box_ = mj_name2id(model_.get(), mjOBJ_BODY, "box");
     box_q_ = model_->jnt_qposadr[mj_name2id(model_.get(), mjOBJ_JOINT, "box")];
+    box_geom_ = model_->body_geomadr[box_];
   }
-  std::vector<std::string> extra_obs_names() const override { return pose_names("box", true); }
+  std::vector<std::string> extra_obs_names() const override {
+    std::vector<std::string> n = pose_names("box", true);
+    for (const char* c : {"box_half_x", "box_half_y", "box_half_z"}) n.push_back(c);
+    return n;
+  }
   eq::SignedPerm extra_obs_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(9);
+    eq::SignedPerm p = eq::SignedPerm::identity(12);
     pose_reflection(p, 0, true);
     return p;
   }
-  // [table x, table y, seconds held above the goal height]
+  // [table x, table y, seconds held above the goal height, box half sizes x y z, mass,
+  //  friction]
   eq::SignedPerm task_state_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(3);
+    eq::SignedPerm p = eq::SignedPerm::identity(8);
     p.sign[1] = -1;
     return p;
   }
   void sample(Rng& rng) override {
-    task_state_[0] = 0.62, task_state_[1] = -0.15, task_state_[2] = 0;
+    using S = BoxLiftSpec;
+    task_state_[0] = 0.66, task_state_[1] = -0.15, task_state_[2] = 0;
+    for (int i = 0; i < 3; ++i) task_state_[3 + i] = uniform(rng, S::half_lo[i], S::half_hi[i]);
+    task_state_[6] = uniform(rng, S::mass_lo, S::mass_hi);
+    task_state_[7] = uniform(rng, S::friction_lo, S::friction_hi);
     double* q = data_->qpos + box_q_;
-    q[0] = 0.50 + uniform(rng, -0.04, 0.04);
-    q[1] = -0.16 + uniform(rng, -0.04, 0.04);
-    q[2] = kTableTop + BoxLiftSpec::half[2] + 5e-4;
-    yaw_quat(uniform(rng, -0.3, 0.3), q + 3);
+    q[0] = 0.52 + uniform(rng, -0.08, 0.08);
+    q[1] = -0.18 + uniform(rng, -0.06, 0.06);
+    q[2] = kTableTop + task_state_[5] + 5e-4;
+    yaw_quat(uniform(rng, -0.5, 0.5), q + 3);
   }
   void apply_task_state() override {
     set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
+    mjModel* m = model_.get();
+    const double* h = task_state_.data() + 3;
+    const double mass = task_state_[6];
+    for (int i = 0; i < 3; ++i) m->geom_size[3 * box_geom_ + i] = h[i];
+    m->geom_rbound[box_geom_] = std::sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
+    m->geom_friction[3 * box_geom_] = task_state_[7];
+    m->body_mass[box_] = mass;
+    m->body_inertia[3 * box_] = mass / 3 * (h[1] * h[1] + h[2] * h[2]);
+    m->body_inertia[3 * box_ + 1] = mass / 3 * (h[0] * h[0] + h[2] * h[2]);
+    m->body_inertia[3 * box_ + 2] = mass / 3 * (h[0] * h[0] + h[1] * h[1]);
   }
   void extra_obs(double* out) const override {
     double rb[9];
     to_base(data_->xpos + 3 * box_, out);
     rot_to_base(data_->xmat + 9 * box_, rb);
     rot_to_6d(rb, out + 3);
+    for (int i = 0; i < 3; ++i) out[9 + i] = task_state_[3 + i];
   }
   bool update_success() override {
     const double* r = data_->xmat + 9 * box_;
-    const auto& h = BoxLiftSpec::half;
+    const double* h = task_state_.data() + 3;
     const double bottom = data_->xpos[3 * box_ + 2] - std::abs(r[6]) * h[0] -
                           std::abs(r[7]) * h[1] - std::abs(r[8]) * h[2];
     double& held = task_state_[2];
@@ -114,7 +138,7 @@ class BoxLiftEnv : public MobileEnv {
   double reward() const override { return std::min(1.0, task_state_[2] / BoxLiftSpec::hold_goal); }
 
  private:
-  int table_ = -1, box_ = -1, box_q_ = -1;
+  int table_ = -1, box_ = -1, box_q_ = -1, box_geom_ = -1;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -177,21 +201,38 @@ class CabinetEnv : public MobileEnv {
     p.sign[1] = p.sign[4] = -1;
     return p;
   }
-  // [cabinet x, y, yaw, handedness (+1: hinge on the cabinet's right as built, -1: mirrored)]
+  // [cabinet x, y, yaw, handedness (+1: hinge on the cabinet's right as built, -1: mirrored),
+  //  height offset (m; the plinth grows or shrinks, so the handle is 0.8 m + it above the floor)]
   eq::SignedPerm task_state_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(4);
+    eq::SignedPerm p = eq::SignedPerm::identity(5);
     p.sign[1] = p.sign[2] = p.sign[3] = -1;
     return p;
   }
+  // narrow: the robot starts 5-25 cm further back than the cabinet's nominal working distance,
+  // up to 5 cm to either side, turned up to 0.2 rad; wide: 25-55 cm back, 6 cm, 0.2 rad, so the
+  // base has to drive up to the cabinet in every episode.
+  StartSpread start_spread() const override {
+    if (wide_) return {-0.55, -0.25, 0.06, 0.2, -1, -1, 0.1};
+    return {-0.25, -0.05, 0.05, 0.2, -1, -1, 0.1};
+  }
   void sample(Rng& rng) override {
-    const double dp = wide_ ? 0.08 : 0.03, dyaw = wide_ ? 0.25 : 0.1;
+    const double dp = wide_ ? 0.10 : 0.05, dyaw = wide_ ? 0.3 : 0.15, dz = wide_ ? 0.1 : 0.06;
     task_state_[0] = 0.98 + uniform(rng, -dp, dp);
     task_state_[1] = -0.25 + uniform(rng, -dp, dp);
     task_state_[2] = uniform(rng, -dyaw, dyaw);
     task_state_[3] = 1;
+    task_state_[4] = uniform(rng, -dz, dz);
   }
   void apply_task_state() override {
-    set_body_pose(model_.get(), cabinet_, task_state_[0], task_state_[1], 0, task_state_[2]);
+    const double dz = task_state_[4], zc = CabinetSpec::hinge_local[2];
+    set_body_pose(model_.get(), cabinet_, task_state_[0], task_state_[1], dz, task_state_[2]);
+    // The plinth reaches from the floor to the compartment: local z from -dz to zc - 0.28.
+    const int g = model_->body_geomadr[cabinet_];
+    model_->geom_pos[3 * g + 2] = 0.5 * (zc - 0.28 - dz);
+    model_->geom_size[3 * g + 2] = 0.5 * (zc - 0.28 + dz);
+    model_->geom_rbound[g] = std::sqrt(model_->geom_size[3 * g] * model_->geom_size[3 * g] +
+                                       model_->geom_size[3 * g + 1] * model_->geom_size[3 * g + 1] +
+                                       model_->geom_size[3 * g + 2] * model_->geom_size[3 * g + 2]);
     const int hand = task_state_[3] < 0 ? -1 : 1;
     if (hand != built_hand_) {
       mirror_subtree_local(model_.get(), cabinet_);
@@ -246,6 +287,12 @@ class ReachEnv : public MobileEnv {
   eq::SignedPerm extra_obs_reflection() const override { return swap_reflection(); }
   // [left target xyz, right target xyz] (world)
   eq::SignedPerm task_state_reflection() const override { return swap_reflection(); }
+  // narrow: the robot starts up to 15 cm back and 5 cm aside, turned up to 0.15 rad; wide: 10-40
+  // cm back, 10 cm aside, 0.3 rad.
+  StartSpread start_spread() const override {
+    if (wide_) return {-0.40, -0.10, 0.10, 0.3, -1, -1, 0.1};
+    return {-0.15, 0.0, 0.05, 0.15, -1, -1, 0.1};
+  }
   void sample(Rng& rng) override {
     // Both boxes lie right of the sagittal plane, so g_r's targets are out of e's distribution.
     const double d = wide_ ? 0.2 : 0.05;
@@ -335,34 +382,56 @@ class CanInBowlEnv : public MobileEnv {
   std::vector<std::string> extra_obs_names() const override {
     std::vector<std::string> n = pose_names("can", true), b = pose_names("bowl", false);
     n.insert(n.end(), b.begin(), b.end());
+    n.push_back("can_radius");
+    n.push_back("can_half_height");
     return n;
   }
   eq::SignedPerm extra_obs_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(12);
+    eq::SignedPerm p = eq::SignedPerm::identity(14);
     pose_reflection(p, 0, true);
     pose_reflection(p, 9, false);
     return p;
   }
-  // [table x, y, bowl x, y, seconds the can has rested in the bowl, released]
+  // [table x, y, bowl x, y, seconds the can has rested in the bowl, released; can radius,
+  //  half height, mass]
   eq::SignedPerm task_state_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(5);
+    eq::SignedPerm p = eq::SignedPerm::identity(8);
     p.sign[1] = p.sign[3] = -1;
     return p;
   }
+  // The base stays (the real-robot analog); the torso starts 15-25 cm up and every arm joint
+  // within 0.1 rad of home.
+  StartSpread start_spread() const override { return {0, 0, 0, 0, 0.15, 0.25, 0.1}; }
   void sample(Rng& rng) override {
+    using S = CanBowlSpec;
     task_state_[0] = 0.78, task_state_[1] = 0.15;
-    task_state_[2] = 0.58 + uniform(rng, -0.03, 0.03);
-    task_state_[3] = 0.04 + uniform(rng, -0.02, 0.02);
+    task_state_[2] = 0.58 + uniform(rng, -0.04, 0.04);
+    task_state_[3] = 0.04 + uniform(rng, -0.03, 0.03);
     task_state_[4] = 0;
+    task_state_[5] = uniform(rng, S::can_radius_lo, S::can_radius_hi);
+    task_state_[6] = uniform(rng, S::can_half_height_lo, S::can_half_height_hi);
+    task_state_[7] = uniform(rng, S::can_mass_lo, S::can_mass_hi);
     double* q = data_->qpos + can_q_;
-    q[0] = 0.60 + uniform(rng, -0.03, 0.03);
-    q[1] = 0.30 + uniform(rng, -0.03, 0.03);
-    q[2] = kTableTop + CanBowlSpec::can_half_height + 5e-4;
-    yaw_quat(uniform(rng, -0.25, 0.25), q + 3);
+    q[0] = 0.60 + uniform(rng, -0.04, 0.04);
+    q[1] = 0.30 + uniform(rng, -0.04, 0.04);
+    q[2] = kTableTop + task_state_[6] + 5e-4;
+    yaw_quat(uniform(rng, -0.4, 0.4), q + 3);
   }
   void apply_task_state() override {
     set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
     set_body_pose(model_.get(), bowl_, task_state_[2], task_state_[3], kTableTop, 0);
+    // The can's size and mass: the collision prism (0.85 r square section) and the visual
+    // cylinder.
+    mjModel* m = model_.get();
+    const double r = task_state_[5], hh = task_state_[6], mass = task_state_[7], a = 0.85 * r;
+    const int g = m->body_geomadr[can_];
+    m->geom_size[3 * g] = m->geom_size[3 * g + 1] = a, m->geom_size[3 * g + 2] = hh;
+    m->geom_rbound[g] = std::sqrt(2 * a * a + hh * hh);
+    m->geom_size[3 * (g + 1)] = r, m->geom_size[3 * (g + 1) + 1] = hh;
+    m->geom_rbound[g + 1] = std::sqrt(r * r + hh * hh);
+    m->body_mass[can_] = mass;
+    m->body_inertia[3 * can_] = m->body_inertia[3 * can_ + 1] = mass / 3 * (a * a + hh * hh);
+    m->body_inertia[3 * can_ + 2] = mass / 3 * 2 * a * a;
   }
   void extra_obs(double* out) const override {
     double rb[9];
@@ -371,14 +440,15 @@ class CanInBowlEnv : public MobileEnv {
     rot_to_6d(rb, out + 3);
     const double b[3] = {task_state_[2], task_state_[3], kTableTop};
     to_base(b, out + 9);
+    out[12] = task_state_[5], out[13] = task_state_[6];
   }
   bool update_success() override {
     using S = CanBowlSpec;
     const double* c = data_->xpos + 3 * can_;
     const double* v = data_->qvel + can_v_;
     const double dxy = std::hypot(c[0] - task_state_[2], c[1] - task_state_[3]);
-    const double bottom = c[2] - S::can_half_height - kTableTop;
-    bool ok = dxy < S::bowl_inner_radius - S::can_radius + 0.005 && bottom < S::bowl_floor + 0.02 &&
+    const double bottom = c[2] - task_state_[6] - kTableTop;
+    bool ok = dxy < S::bowl_inner_radius - task_state_[5] + 0.005 && bottom < S::bowl_floor + 0.02 &&
               data_->xmat[9 * can_ + 8] > 0.9 && std::hypot(v[0], v[1], v[2]) < 0.05;
     for (int h = 0; h < 2 && ok; ++h) {
       double p[3], r[9];

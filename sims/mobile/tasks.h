@@ -22,8 +22,13 @@ namespace symflow::sims::mobile {
 inline constexpr double kTableTop = 0.72;  // table height (m)
 
 struct BoxLiftSpec {
-  static constexpr double half[3] = {0.175, 0.125, 0.1};  // box half sizes (m), hands on +-y
-  static constexpr double mass = 1.0;
+  // The box of the model before a reset resizes it (half sizes, m; the hands press the +-y
+  // faces) and the ranges a reset draws from: width (y) 25-45 cm, depth (x) 25-35 cm, height
+  // 16-24 cm, mass 0.5-2 kg, friction coefficient 0.6-1.2 (box against pads and table).
+  static constexpr double half[3] = {0.175, 0.125, 0.1};
+  static constexpr double half_lo[3] = {0.125, 0.125, 0.08}, half_hi[3] = {0.175, 0.225, 0.12};
+  static constexpr double mass = 1.0, mass_lo = 0.5, mass_hi = 2.0;
+  static constexpr double friction_lo = 0.6, friction_hi = 1.2;
   static constexpr double lift_goal = 0.15;  // bottom above the table (m)
   static constexpr double hold_goal = 1.0;   // seconds
 };
@@ -38,7 +43,11 @@ struct CabinetSpec {
 };
 
 struct CanBowlSpec {
+  // The can of the model before a reset resizes it, and the ranges a reset draws from.
   static constexpr double can_radius = 0.03, can_half_height = 0.06, can_mass = 0.25;
+  static constexpr double can_radius_lo = 0.025, can_radius_hi = 0.035;
+  static constexpr double can_half_height_lo = 0.05, can_half_height_hi = 0.07;
+  static constexpr double can_mass_lo = 0.15, can_mass_hi = 0.4;
   static constexpr double bowl_inner_radius = 0.085, bowl_floor = 0.012, bowl_wall_top = 0.07;
 };
 
