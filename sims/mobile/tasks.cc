@@ -68,9 +68,9 @@ class BoxLiftEnv : public MobileEnv {
   }
   std::array<double, 7> home_arm() const override { return kNominalArmDown; }
   double home_lift() const override { return kLiftMax; }  // hands start above the box
-  // The robot starts 10-35 cm further back than where it works, up to 6 cm to either side,
-  // turned up to 0.3 rad, the torso 25-35 cm up, every arm joint within 0.15 rad of home.
-  StartSpread start_spread() const override { return {-0.35, -0.10, 0.06, 0.25, 0.25, 0.35, 0.15}; }
+  // The robot starts 20-45 cm further back than where it works, up to 8 cm to either side,
+  // turned up to 0.25 rad, the torso 20-35 cm up, every arm joint within 0.15 rad of home.
+  StartSpread start_spread() const override { return {-0.45, -0.20, 0.08, 0.25, 0.20, 0.35, 0.15}; }
   void bind() override {
     table_ = mj_name2id(model_.get(), mjOBJ_BODY, "table");
     box_ = mj_name2id(model_.get(), mjOBJ_BODY, "box");
@@ -101,10 +101,10 @@ class BoxLiftEnv : public MobileEnv {
     task_state_[6] = uniform(rng, S::mass_lo, S::mass_hi);
     task_state_[7] = uniform(rng, S::friction_lo, S::friction_hi);
     double* q = data_->qpos + box_q_;
-    q[0] = 0.52 + uniform(rng, -0.08, 0.08);
-    q[1] = -0.18 + uniform(rng, -0.06, 0.06);
+    q[0] = 0.52 + uniform(rng, -0.10, 0.10);
+    q[1] = -0.18 + uniform(rng, -0.08, 0.08);
     q[2] = kTableTop + task_state_[5] + 5e-4;
-    yaw_quat(uniform(rng, -0.5, 0.5), q + 3);
+    yaw_quat(uniform(rng, -0.55, 0.55), q + 3);
   }
   void apply_task_state() override {
     set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
@@ -208,12 +208,12 @@ class CabinetEnv : public MobileEnv {
     p.sign[1] = p.sign[2] = p.sign[3] = -1;
     return p;
   }
-  // narrow: the robot starts 5-25 cm further back than the cabinet's nominal working distance,
-  // up to 5 cm to either side, turned up to 0.2 rad; wide: 25-55 cm back, 6 cm, 0.2 rad, so the
+  // narrow: the robot starts 20-40 cm further back than the cabinet's nominal working distance,
+  // up to 5 cm to either side, turned up to 0.2 rad; wide: 40-70 cm back, 6 cm, 0.2 rad, so the
   // base has to drive up to the cabinet in every episode.
   StartSpread start_spread() const override {
-    if (wide_) return {-0.55, -0.25, 0.06, 0.2, -1, -1, 0.1};
-    return {-0.25, -0.05, 0.05, 0.2, -1, -1, 0.1};
+    if (wide_) return {-0.70, -0.40, 0.06, 0.2, -1, -1, 0.1};
+    return {-0.40, -0.20, 0.05, 0.2, -1, -1, 0.1};
   }
   void sample(Rng& rng) override {
     const double dp = wide_ ? 0.10 : 0.05, dyaw = wide_ ? 0.3 : 0.15, dz = wide_ ? 0.1 : 0.06;
@@ -287,11 +287,11 @@ class ReachEnv : public MobileEnv {
   eq::SignedPerm extra_obs_reflection() const override { return swap_reflection(); }
   // [left target xyz, right target xyz] (world)
   eq::SignedPerm task_state_reflection() const override { return swap_reflection(); }
-  // narrow: the robot starts up to 15 cm back and 5 cm aside, turned up to 0.15 rad; wide: 10-40
+  // narrow: the robot starts 25-40 cm back and 5 cm aside, turned up to 0.15 rad; wide: 30-60
   // cm back, 10 cm aside, 0.3 rad.
   StartSpread start_spread() const override {
-    if (wide_) return {-0.40, -0.10, 0.10, 0.3, -1, -1, 0.1};
-    return {-0.15, 0.0, 0.05, 0.15, -1, -1, 0.1};
+    if (wide_) return {-0.60, -0.30, 0.10, 0.3, -1, -1, 0.1};
+    return {-0.40, -0.25, 0.05, 0.15, -1, -1, 0.1};
   }
   void sample(Rng& rng) override {
     // Both boxes lie right of the sagittal plane, so g_r's targets are out of e's distribution.

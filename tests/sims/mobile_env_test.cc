@@ -2,9 +2,12 @@
 // episodes, determinism, snapshot / restore, expert success, clear errors on bad states.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <set>
 
+#include "sims/mobile/mobile_env.h"
 #include "sims/mobile/tasks.h"
 #include "sims/registry.h"
 
@@ -207,6 +210,123 @@ TEST(MobileEnv, BadStatesAndActionsAreClearErrors) {
   }
   EXPECT_THROW(env->restore(std::vector<double>(3, 0.0)), std::invalid_argument);
   EXPECT_THROW(make_env("cabinet_open", "huge"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace symflow::sims
+
+namespace symflow::sims {
+namespace {
+
+// The robot's start distributions of docs/mobile_manipulation.md, checked on 300 resets per
+// task: every draw inside its documented range, and the draws spread over it (the smallest and
+// largest within 10 % of the range's ends).
+TEST(MobileEnv, StartStatesFollowTheDocumentedRanges) {
+  struct Range {
+    const char* task;
+    const char* variant;
+    double x_lo, x_hi, y, yaw, lift_lo, lift_hi;
+  };
+  const Range ranges[] = {
+      {"box_lift", "", -0.45, -0.20, 0.08, 0.25, 0.20, 0.35},
+      {"cabinet_open", "narrow", -0.40, -0.20, 0.05, 0.2, 0.2, 0.2},
+      {"cabinet_open", "wide", -0.70, -0.40, 0.06, 0.2, 0.2, 0.2},
+      {"reach", "narrow", -0.40, -0.25, 0.05, 0.15, 0.2, 0.2},
+      {"reach", "wide", -0.60, -0.30, 0.10, 0.3, 0.2, 0.2},
+      {"can_in_bowl", "", 0.0, 0.0, 0.0, 0.0, 0.15, 0.25},
+  };
+  for (const Range& r : ranges) {
+    auto env = make_env(r.task, r.variant);
+    const auto* me = dynamic_cast<const mobile::MobileEnv*>(env.get());
+    ASSERT_NE(me, nullptr);
+    double lo[4] = {1e9, 1e9, 1e9, 1e9}, hi[4] = {-1e9, -1e9, -1e9, -1e9};
+    for (uint64_t seed = 0; seed < 300; ++seed) {
+      env->reset(seed, MirrorSide::kE);
+      const double* q = me->data()->qpos;
+      for (int i = 0; i < 4; ++i) lo[i] = std::min(lo[i], q[i]), hi[i] = std::max(hi[i], q[i]);
+    }
+    const double want_lo[4] = {r.x_lo, -r.y, -r.yaw, r.lift_lo};
+    const double want_hi[4] = {r.x_hi, r.y, r.yaw, r.lift_hi};
+    const char* what[4] = {"base x", "base y", "heading", "lift"};
+    for (int i = 0; i < 4; ++i) {
+      const double span = want_hi[i] - want_lo[i], slack = 0.1 * span + 1e-12;
+      EXPECT_GE(lo[i], want_lo[i] - 1e-12) << r.task << " " << r.variant << " " << what[i];
+      EXPECT_LE(hi[i], want_hi[i] + 1e-12) << r.task << " " << r.variant << " " << what[i];
+      EXPECT_LE(lo[i], want_lo[i] + slack) << r.task << " " << r.variant << " " << what[i];
+      EXPECT_GE(hi[i], want_hi[i] - slack) << r.task << " " << r.variant << " " << what[i];
+    }
+  }
+}
+
+// The box's size and the can's size come from their documented ranges, are observed, and the
+// model's geometry and mass follow them.
+TEST(MobileEnv, ObjectSizesVaryAndTheModelFollows) {
+  auto env = make_env("box_lift");
+  const auto* me = dynamic_cast<const mobile::MobileEnv*>(env.get());
+  const int box = mj_name2id(me->model(), mjOBJ_BODY, "box");
+  const int g = me->model()->body_geomadr[box];
+  std::vector<double> o(env->obs_dim());
+  double wmin = 1, wmax = 0, mmin = 10, mmax = 0;
+  for (uint64_t seed = 0; seed < 100; ++seed) {
+    env->reset(seed, MirrorSide::kE);
+    env->observe(o.data());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(o[29 + i], me->model()->geom_size[3 * g + i]);
+      EXPECT_GE(o[29 + i], mobile::BoxLiftSpec::half_lo[i]);
+      EXPECT_LE(o[29 + i], mobile::BoxLiftSpec::half_hi[i]);
+    }
+    wmin = std::min(wmin, 2 * o[30]), wmax = std::max(wmax, 2 * o[30]);
+    mmin = std::min(mmin, me->model()->body_mass[box]);
+    mmax = std::max(mmax, me->model()->body_mass[box]);
+  }
+  EXPECT_LT(wmin, 0.27);  // boxes 25-45 cm wide
+  EXPECT_GT(wmax, 0.43);
+  EXPECT_LT(mmin, 0.6);  // 0.5-2 kg
+  EXPECT_GT(mmax, 1.9);
+  // A clone (restore of a snapshot into a fresh model) has the same box.
+  env->reset(7, MirrorSide::kGr);
+  auto c = env->clone();
+  const auto* mc = dynamic_cast<const mobile::MobileEnv*>(c.get());
+  for (int i = 0; i < 3; ++i)
+    EXPECT_EQ(mc->model()->geom_size[3 * g + i], me->model()->geom_size[3 * g + i]);
+  EXPECT_EQ(mc->model()->body_mass[box], me->model()->body_mass[box]);
+}
+
+// The experts on the varied starts: at least 95 % success in e over the first seeds
+// (SYMFLOW_EXPERT_SEEDS, default 20; the documented rates are over 100 in e and in g_r, whose
+// episodes are the mirror images). In cabinet_open wide, the base must drive in nearly every
+// episode (at least 95 % move it by more than 10 cm).
+TEST(MobileEnv, ExpertsSucceedFromTheVariedStarts) {
+  const char* n_env = std::getenv("SYMFLOW_EXPERT_SEEDS");
+  const int n = n_env ? std::atoi(n_env) : 20;
+  for (const Case& c : kCases) {
+    auto env = make_env(c.task, c.variant);
+    auto x = make_expert(*env);
+    const auto* me = dynamic_cast<const mobile::MobileEnv*>(env.get());
+    int ok = 0, drove = 0;
+    std::string failed;
+    std::vector<double> a(20);
+    for (int seed = 0; seed < n; ++seed) {
+      env->reset(seed, MirrorSide::kE);
+      x->reset(*env, seed);
+      const double x0 = me->data()->qpos[0], y0 = me->data()->qpos[1];
+      double moved = 0;
+      StepResult r;
+      do {
+        x->act(*env, a.data());
+        r = env->step(a.data());
+        moved = std::max(moved, std::hypot(me->data()->qpos[0] - x0, me->data()->qpos[1] - y0));
+      } while (!r.done);
+      ok += r.success;
+      drove += moved > 0.10;
+      if (!r.success) failed += " " + std::to_string(seed);
+    }
+    std::printf("[ expert ] %-13s %-6s %d/%d success, base moved > 10 cm in %d%s%s\n", c.task,
+                c.variant, ok, n, drove, failed.empty() ? "" : "; failed:", failed.c_str());
+    EXPECT_GE(ok, 0.95 * n) << c.task << " " << c.variant;
+    if (std::string(c.task) == "cabinet_open" && std::string(c.variant) == "wide")
+      EXPECT_GE(drove, 0.95 * n);
+  }
 }
 
 }  // namespace

@@ -260,3 +260,110 @@ TEST(MobileController, TracksReachablePoseTargets) {
 
 }  // namespace
 }  // namespace symflow::sims::mobile
+
+namespace symflow::sims::mobile {
+namespace {
+
+// Targets for both hands: pointing forward, at (x, +-y, z) in the world.
+void forward_targets(double x, double y, double z, HandTarget t[2]) {
+  for (int h = 0; h < 2; ++h) {
+    t[h].pos[0] = x, t[h].pos[1] = h == 0 ? y : -y, t[h].pos[2] = z;
+    const double r[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    std::copy(r, r + 9, t[h].rot);
+  }
+}
+
+TEST(MobileController, BaseDrivesAlongItsHeadingOnlyTowardsFarTargets) {
+  ModelPtr m = load_model_xml(model_xml(""), "test");
+  std::mt19937_64 rng(11);
+  double worst_side = 0;
+  for (int trial = 0; trial < 4; ++trial) {
+    const std::vector<double> q = near_home(m.get(), rng, 0.2);
+    WholeBodyController c(m.get());
+    c.reset(q.data());
+    // 1.1 m ahead of the shoulders and 0.3 m to the right: beyond the arms' comfortable reach.
+    HandTarget t[2];
+    forward_targets(q[kBaseX] + 1.1, 0.0, 0.9, t);
+    t[0].pos[1] = q[kBaseY] - 0.1, t[1].pos[1] = q[kBaseY] - 0.5;
+    c.set_targets(t[0], t[1]);
+    double ctrl[kRobotJoints];
+    for (int k = 0; k < 2500; ++k) {  // 5 s
+      const double x0 = c.q_des()[kBaseX], y0 = c.q_des()[kBaseY], th = c.q_des()[kBaseYaw];
+      c.update(0.002, ctrl);
+      const double dx = c.q_des()[kBaseX] - x0, dy = c.q_des()[kBaseY] - y0;
+      // A unicycle: the step is along the heading at its start, never sideways.
+      worst_side = std::max(worst_side, std::abs(-std::sin(th) * dx + std::cos(th) * dy));
+    }
+    const double moved = std::hypot(c.q_des()[kBaseX] - q[kBaseX], c.q_des()[kBaseY] - q[kBaseY]);
+    EXPECT_GT(moved, 0.2) << "trial " << trial;  // the base drove up to the targets
+    for (int h = 0; h < 2; ++h) EXPECT_LT(c.last_pos_error(h), 0.02) << "trial " << trial;
+  }
+  EXPECT_LT(worst_side, 1e-15);
+}
+
+TEST(MobileController, ResidualErrorWithinReachNeverMovesTheBase) {
+  // Targets within comfortable reach whose orientation the arms cannot reach (tool pointing
+  // backwards at the hand's position): the pose error stays, and the base must stay too. The
+  // same targets with the reach band switched off (every target "out of reach", so the base
+  // takes a share of every error) make it creep: the check is not vacuous.
+  ModelPtr m = load_model_xml(model_xml(""), "test");
+  std::mt19937_64 rng(5);
+  const std::vector<double> q = near_home(m.get(), rng, 0.0);
+  HandTarget t[2];
+  forward_targets(0.45, 0.25, 0.9, t);
+  for (int h = 0; h < 2; ++h) {
+    const double back[9] = {-1, 0, 0, 0, -1, 0, 0, 0, 1};  // rotated half a turn about z
+    std::copy(back, back + 9, t[h].rot);
+  }
+  auto base_travel = [&](ControllerOptions o) {
+    WholeBodyController c(m.get(), o);
+    c.reset(q.data());
+    c.set_targets(t[0], t[1]);
+    double ctrl[kRobotJoints];
+    for (int k = 0; k < 5000; ++k) c.update(0.002, ctrl);  // 10 s
+    return std::hypot(c.q_des()[kBaseX] - q[kBaseX], c.q_des()[kBaseY] - q[kBaseY]) +
+           std::abs(c.q_des()[kBaseYaw] - q[kBaseYaw]);
+  };
+  EXPECT_LT(base_travel({}), 1e-12);
+  ControllerOptions always;
+  always.reach_near = -1, always.reach_far = -1;  // every target counts as out of reach
+  EXPECT_GT(base_travel(always), 0.05);
+}
+
+TEST(MobileController, MirroredFarTargetsGiveMirroredBaseMotion) {
+  // The equivariance test above with the base engaged (targets beyond the arms' reach).
+  ModelPtr m = load_model_xml(model_xml(""), "test");
+  std::mt19937_64 rng(8);
+  const eq::SignedPerm rho = robot_joint_reflection();
+  double worst = 0, moved = 0;
+  for (int trial = 0; trial < 3; ++trial) {
+    const std::vector<double> q = near_home(m.get(), rng, 0.3);
+    std::vector<double> qm(q.size());
+    rho.apply(q.data(), qm.data());
+    WholeBodyController a(m.get()), b(m.get());
+    a.reset(q.data());
+    b.reset(qm.data());
+    HandTarget t[2], tm[2];
+    forward_targets(1.0, 0.1, 0.85, t);
+    t[1].pos[1] = -0.45;
+    for (int h = 0; h < 2; ++h) {
+      tm[1 - h] = t[h];
+      tm[1 - h].pos[1] = -t[h].pos[1];
+    }
+    a.set_targets(t[0], t[1]);
+    b.set_targets(tm[0], tm[1]);
+    double ca[kRobotJoints], cb[kRobotJoints], cm[kRobotJoints];
+    for (int k = 0; k < 1000; ++k) {
+      a.update(0.002, ca);
+      b.update(0.002, cb);
+    }
+    rho.apply(ca, cm);
+    for (int i = 0; i < kRobotJoints; ++i) worst = std::max(worst, std::abs(cm[i] - cb[i]));
+    moved = std::max(moved, std::abs(ca[kBaseX] - q[kBaseX]));
+  }
+  EXPECT_LT(worst, 1e-10);
+  EXPECT_GT(moved, 0.1);
+}
+
+}  // namespace
+}  // namespace symflow::sims::mobile
