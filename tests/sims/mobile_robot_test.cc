@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
 #include <random>
 
 #include "sims/mobile/controller.h"
@@ -181,6 +182,23 @@ std::vector<double> near_home(const mjModel* m, std::mt19937_64& rng, double amp
   return q;
 }
 
+// Two controllers, one reset to a random configuration near home, the other to its mirror.
+struct MirroredPair {
+  std::vector<double> q, qm;
+  std::unique_ptr<WholeBodyController> a, b;
+};
+MirroredPair mirrored_pair(const mjModel* m, std::mt19937_64& rng) {
+  MirroredPair p;
+  p.q = near_home(m, rng, 0.3);
+  p.qm.resize(p.q.size());
+  robot_joint_reflection().apply(p.q.data(), p.qm.data());
+  p.a = std::make_unique<WholeBodyController>(m);
+  p.b = std::make_unique<WholeBodyController>(m);
+  p.a->reset(p.q.data());
+  p.b->reset(p.qm.data());
+  return p;
+}
+
 TEST(MobileController, MirroredTargetsFromMirroredStateGiveMirroredJointTargets) {
   ModelPtr m = load_model_xml(model_xml(""), "test");
   std::mt19937_64 rng(3);
@@ -188,12 +206,9 @@ TEST(MobileController, MirroredTargetsFromMirroredStateGiveMirroredJointTargets)
   std::uniform_real_distribution<double> u(-1, 1);
   double worst = 0, change = 0;
   for (int trial = 0; trial < 5; ++trial) {
-    const std::vector<double> q = near_home(m.get(), rng, 0.3);
-    std::vector<double> qm(q.size());
-    rho.apply(q.data(), qm.data());
-    WholeBodyController a(m.get()), b(m.get());
-    a.reset(q.data());
-    b.reset(qm.data());
+    MirroredPair pair = mirrored_pair(m.get(), rng);
+    const std::vector<double>& q = pair.q;
+    WholeBodyController &a = *pair.a, &b = *pair.b;
     // A 20-D action in the base frame and its mirror (hands swap; y, r1_y, r2_x, r2_z negate).
     double act[20], actm[20];
     for (int h = 0; h < 2; ++h) {
@@ -337,12 +352,9 @@ TEST(MobileController, MirroredFarTargetsGiveMirroredBaseMotion) {
   const eq::SignedPerm rho = robot_joint_reflection();
   double worst = 0, moved = 0;
   for (int trial = 0; trial < 3; ++trial) {
-    const std::vector<double> q = near_home(m.get(), rng, 0.3);
-    std::vector<double> qm(q.size());
-    rho.apply(q.data(), qm.data());
-    WholeBodyController a(m.get()), b(m.get());
-    a.reset(q.data());
-    b.reset(qm.data());
+    MirroredPair pair = mirrored_pair(m.get(), rng);
+    const std::vector<double>& q = pair.q;
+    WholeBodyController &a = *pair.a, &b = *pair.b;
     HandTarget t[2], tm[2];
     forward_targets(1.0, 0.1, 0.85, t);
     t[1].pos[1] = -0.45;
