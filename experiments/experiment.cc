@@ -43,10 +43,6 @@ Budget Budget::named(const std::string& name) {
     b.pusht.demos = 1000;
     b.pusht.demo_counts = {100, 300, 1000};
     b.pusht.action_noise = 0.0;
-    // A 4 x 512 MLP (the 3 x 128 of the other tasks scores 0.20 on Push-T, docs/pusht.md);
-    // equivnet as the equivariant MLP, at the cost of a plain one (the C2 average runs twice).
-    b.pusht.train = {{"width", 512}, {"depth", 4}, {"steps", 20000}, {"batch_size", 256},
-                     {"equivnet_arch", "emlp"}};
   } else if (name == "paper") {
     // The paper's protocol: 3 seeds, 50 rollouts in e and 50 in g_r per seed.
     b.demos = 100;
@@ -57,14 +53,10 @@ Budget Budget::named(const std::string& name) {
     b.pusht.demos = 1000;
     b.pusht.demo_counts = {100, 250, 500, 1000};
     b.pusht.action_noise = 0.0;
-    // The quick recipe trained three times as long (exactly the measured run, docs/pusht.md).
-    b.pusht.train = {{"width", 512},          {"depth", 4},
-                     {"time_dim", 32},        {"steps", 60000},
-                     {"batch_size", 256},     {"equivnet_arch", "emlp"},
-                     {"val_every", 5000},     {"checkpoint_every", 10000}};
   } else {
     throw std::invalid_argument("unknown budget '" + name + "': expected smoke, quick or paper");
   }
+  b.pusht.train = fm::pusht_recipe(name);  // recorded in config.json; preset() applies it
   return b;
 }
 
@@ -122,12 +114,9 @@ void Experiment::print(const std::string& text) const {
 }
 
 fm::TrainConfig Experiment::train_config(const std::string& task) const {
-  fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name);
-  // The network predicts the clean chunk (TrainConfig::output): with the velocity output the
-  // noise survived into the sampled chunks and no policy succeeded on box_lift or cabinet_open
-  // (0/20 in e, even after 20000 steps); with "clean" a quick baseline opens the cabinet 11/20.
-  cfg.output = "clean";
-  if (task == "pusht") cfg = fm::train_config_from_json(budget_.pusht.train, cfg);
+  // The same preset as `symflow train --budget` on this task's data (clean-chunk output, the
+  // Push-T recipe on pusht).
+  fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name, task);
   if (sweep_.threads > 0) cfg.threads = sweep_.threads;
   return cfg;
 }

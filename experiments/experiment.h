@@ -43,7 +43,9 @@ struct Budget {
     int demos = 100;                // the zero-shot data set (e only)
     std::vector<int> demo_counts;   // the sample-efficiency sweep (e and g_r)
     double action_noise = 0.0;      // DART noise of the collection (fm::CollectOptions), px
-    nlohmann::json train = nlohmann::json::object();  // TrainConfig fields over the preset
+    // The TrainConfig fields of fm::pusht_recipe(budget) over the preset (a record for
+    // config.json: TrainConfig::preset(budget, "pusht") applies them).
+    nlohmann::json train = nlohmann::json::object();
   } pusht;
 
   static Budget named(const std::string& name);  // throws on an unknown name
@@ -127,9 +129,10 @@ class Experiment {
             const std::vector<Series>& series) const;
   void print(const std::string& text) const;
 
-  // The TrainConfig every cell of `task` starts from: the budget's preset with the experiments'
-  // choices applied (the clean-chunk output, see run_cell) and, for "pusht", the budget's Push-T
-  // fields over it; config.json's "train" is train_config(<experiment name>) (Push-T's for pusht).
+  // The TrainConfig every cell of `task` starts from: fm::TrainConfig::preset(budget, task), the
+  // same as `symflow train --budget` on that task's data (clean-chunk output; for "pusht" the
+  // Push-T recipe), and the sweep's thread count; config.json's "train" is
+  // train_config(<experiment name>) (Push-T's for pusht).
   fm::TrainConfig train_config(const std::string& task = "") const;
 
   // Elapsed wall time since construction.

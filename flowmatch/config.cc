@@ -51,7 +51,21 @@ const char* integrator_name(Integrator i) {
   return "?";
 }
 
-TrainConfig TrainConfig::preset(const std::string& budget) {
+nlohmann::json pusht_recipe(const std::string& budget) {
+  // A 4 x 512 MLP (the 3 x 128 of the other tasks scores 0.20 on Push-T, docs/pusht.md);
+  // equivnet as the equivariant MLP, at the cost of a plain one (the C2 average runs twice).
+  if (budget == "quick")
+    return {{"width", 512}, {"depth", 4}, {"steps", 20000}, {"batch_size", 256},
+            {"equivnet_arch", "emlp"}};
+  // The quick recipe trained three times as long (exactly the measured run, docs/pusht.md).
+  if (budget == "paper")
+    return {{"width", 512},      {"depth", 4},           {"time_dim", 32},
+            {"steps", 60000},    {"batch_size", 256},    {"equivnet_arch", "emlp"},
+            {"val_every", 5000}, {"checkpoint_every", 10000}};
+  return nlohmann::json::object();
+}
+
+TrainConfig TrainConfig::preset(const std::string& budget, const std::string& task) {
   TrainConfig c;
   c.budget = budget;
   if (budget == "smoke") {
@@ -82,6 +96,12 @@ TrainConfig TrainConfig::preset(const std::string& budget) {
   } else {
     throw std::invalid_argument("unknown budget '" + budget + "': expected smoke, quick or paper");
   }
+  // The network predicts the clean chunk: with the velocity output the noise survived into the
+  // sampled chunks and no policy succeeded on box_lift or cabinet_open (0/20 in e, even after
+  // 20000 steps; the quick start's symaug policy 0/50 in e and g_r, loss 0.78); with "clean" a
+  // quick baseline opens the cabinet 11/20 (docs/results.md, "The fix that made policies work").
+  c.output = "clean";
+  if (task == "pusht") c = train_config_from_json(pusht_recipe(budget), c);
   return c;
 }
 

@@ -107,11 +107,18 @@ struct TrainConfig {
   int64_t checkpoint_every = 1000;  // checkpoint period (steps); the last step always saves
   std::string budget = "paper";
 
-  // The preset of `budget` ("smoke", "quick", "paper"); throws on another name.
-  static TrainConfig preset(const std::string& budget);
+  // The preset of `budget` ("smoke", "quick", "paper") for demonstrations of `task`: exactly
+  // what `symflow reproduce` trains for that task at that budget, and what `symflow train
+  // --budget` starts from. Every task predicts the clean chunk (output = "clean"); "pusht" gets
+  // the Push-T recipe (pusht_recipe). Throws on another budget name.
+  static TrainConfig preset(const std::string& budget, const std::string& task = "");
   // Throws std::invalid_argument naming the field that is out of range.
   void validate() const;
 };
+
+// The Push-T recipe's fields on top of a budget's preset (docs/pusht.md): a 4 x 512 MLP, batch
+// 256, 20000 (quick) or 60000 (paper) steps, equivnet as the equivariant MLP; empty for smoke.
+nlohmann::json pusht_recipe(const std::string& budget);
 
 nlohmann::json to_json(const TrainConfig& c);
 // Reads every field present in j (missing fields keep the defaults of `base`); throws

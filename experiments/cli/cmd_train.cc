@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "experiments/cli/command.h"
+#include "flowmatch/dataset.h"
 #include "flowmatch/trainer.h"
 
 namespace {
@@ -46,7 +47,8 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
   cmd->add_flag("--quiet", args->quiet, "No progress output");
   cmd->callback([args] {
     namespace fm = symflow::fm;
-    fm::TrainConfig c = fm::TrainConfig::preset(args->budget);
+    // The preset `symflow reproduce` trains for this data's task at this budget.
+    fm::TrainConfig c = fm::TrainConfig::preset(args->budget, fm::load_dataset(args->data).task);
     c.method = fm::parse_method(args->method);
     // Under mpirun: each batch is shared over the ranks, each rank on its share of the cores
     // (--set threads=N overrides).

@@ -9,3 +9,9 @@ symflow_test(experiments_cli_errors_test SOURCES cli_errors_test.cc
 target_compile_definitions(experiments_cli_errors_test PRIVATE
                            SYMFLOW_BIN="$<TARGET_FILE:symflow>")
 add_dependencies(experiments_cli_errors_test symflow)
+# docs/quickstart.md's step by step, as a user runs it (collect, train --budget quick, eval).
+symflow_test(experiments_quickstart_test SOURCES quickstart_test.cc
+             LIBS common nlohmann_json::nlohmann_json TIMEOUT 600)
+target_compile_definitions(experiments_quickstart_test PRIVATE
+                           SYMFLOW_BIN="$<TARGET_FILE:symflow>")
+add_dependencies(experiments_quickstart_test symflow)
