@@ -172,10 +172,10 @@ void WholeBodyController::add_damping_and_posture(double dt, Step& s) const {
   s.J.col(1).setZero();
   // The cost of base motion depends on where the targets are: prohibitive while both lie
   // within the arms' comfortable reach (horizontally between reach_near and reach_far from
-  // their shoulders), falling to base_cost over the next reach_blend metres either way. So the base drives only towards a
-  // target the arms cannot comfortably reach, and a residual pose error the arms cannot remove
-  // (a joint limit, an unreachable orientation) never moves it: with targets given in the base
-  // frame it would otherwise creep without end.
+  // their shoulders), falling to base_cost over the next reach_blend metres either way. So the
+  // base drives only towards a target the arms cannot comfortably reach, and a residual pose
+  // error the arms cannot remove (a joint limit, an unreachable orientation) never moves it:
+  // with targets given in the base frame it would otherwise creep without end.
   const double x = s.reach_excess / opt_.reach_blend;
   const double w = std::clamp(x, 0.0, 1.0);
   s.base_gain = opt_.base_enabled ? w * w * (3 - 2 * w) : 0.0;
@@ -238,7 +238,8 @@ void WholeBodyController::integrate(double dt, const Step& s, double* ctrl) {
   const double heading = q_des_[kBaseYaw];
   q_des_[kBaseX] += fwd * std::cos(heading);
   q_des_[kBaseY] += fwd * std::sin(heading);
-  q_des_[kBaseYaw] += std::clamp(s.dq(2), -opt_.max_base_yaw_speed * dt, opt_.max_base_yaw_speed * dt);
+  const double yaw_cap = opt_.max_base_yaw_speed * dt;
+  q_des_[kBaseYaw] += std::clamp(s.dq(2), -yaw_cap, yaw_cap);
   for (int k = 3; k < kIkJoints; ++k) {
     const double cap = opt_.max_joint_speed * dt;
     const int j = ik_joint(k);

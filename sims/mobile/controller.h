@@ -14,10 +14,11 @@
 // (larger on the base: the cost on base motion) and p the posture step projected onto the
 // damped null space of the task without the base. The base columns are weighted by how far the
 // targets lie outside the arms' comfortable reach (a band of horizontal distances from the
-// shoulders): inside it the base stays, so a residual error never makes it creep. Joints that would leave their limits are fixed at the limit and
-// the rest is solved again. Everything is symmetric under the reflection (equal left/right weights,
-// a mirror-invariant nominal posture), so mirrored targets from a mirrored state give mirrored
-// joint targets up to rounding.
+// shoulders): inside it the base stays, so a residual error never makes it creep. Joints that
+// would leave their limits are fixed at the limit and the rest is solved again. Everything is
+// symmetric under the reflection (equal left/right weights, a mirror-invariant nominal posture,
+// the unicycle commutes with y -> -y, yaw -> -yaw), so mirrored targets from a mirrored state give
+// mirrored joint targets up to rounding.
 #pragma once
 
 #include <mujoco/mujoco.h>

@@ -448,8 +448,9 @@ class CanInBowlEnv : public MobileEnv {
     const double* v = data_->qvel + can_v_;
     const double dxy = std::hypot(c[0] - task_state_[2], c[1] - task_state_[3]);
     const double bottom = c[2] - task_state_[6] - kTableTop;
-    bool ok = dxy < S::bowl_inner_radius - task_state_[5] + 0.005 && bottom < S::bowl_floor + 0.02 &&
-              data_->xmat[9 * can_ + 8] > 0.9 && std::hypot(v[0], v[1], v[2]) < 0.05;
+    bool ok = dxy < S::bowl_inner_radius - task_state_[5] + 0.005 &&
+              bottom < S::bowl_floor + 0.02 && data_->xmat[9 * can_ + 8] > 0.9 &&
+              std::hypot(v[0], v[1], v[2]) < 0.05;
     for (int h = 0; h < 2 && ok; ++h) {
       double p[3], r[9];
       tcp_world(h, p, r);

@@ -27,7 +27,8 @@ int symflow(const std::string& args) {
 }
 
 TEST(QuickStart, StepByStepPolicySucceedsInTheMirror) {
-  ASSERT_EQ(symflow("collect --task box_lift --config e --episodes 100 --seed 0 --out box_e.h5"), 0);
+  ASSERT_EQ(symflow("collect --task box_lift --config e --episodes 100 --seed 0 --out box_e.h5"),
+            0);
   ASSERT_EQ(symflow("train --data box_e.h5 --method symaug --out runs/box_symaug --budget quick "
                     "--seed 0 --quiet"),
             0);
