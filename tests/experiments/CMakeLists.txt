@@ -10,8 +10,10 @@ target_compile_definitions(experiments_cli_errors_test PRIVATE
                            SYMFLOW_BIN="$<TARGET_FILE:symflow>")
 add_dependencies(experiments_cli_errors_test symflow)
 # docs/quickstart.md's step by step, as a user runs it (collect, train --budget quick, eval).
+# Labelled smoke: a real training of 10000 steps, like the smoke reproductions (the sanitizer
+# phase of .ci/run skips the label).
 symflow_test(experiments_quickstart_test SOURCES quickstart_test.cc
-             LIBS common nlohmann_json::nlohmann_json TIMEOUT 600)
+             LIBS common nlohmann_json::nlohmann_json TIMEOUT 600 LABELS smoke)
 target_compile_definitions(experiments_quickstart_test PRIVATE
                            SYMFLOW_BIN="$<TARGET_FILE:symflow>")
 add_dependencies(experiments_quickstart_test symflow)
