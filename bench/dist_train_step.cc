@@ -59,6 +59,7 @@ int main(int argc, char** argv) {
   }
   for (const char* arch : {"mlp", "transformer"}) {
     fm::TrainConfig c = fm::TrainConfig::preset(budget);
+    c.output = "velocity";  // the workload the figures of docs/distributed.md were measured on
     c.arch = arch;
     c.val_fraction = 0;
     c.threads = threads;

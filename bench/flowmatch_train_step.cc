@@ -90,6 +90,7 @@ int main(int argc, char** argv) {
   std::vector<std::unique_ptr<fm::Trainer>> trainers;
   for (const Variant* v : chosen) {
     fm::TrainConfig c = fm::TrainConfig::preset(budget);
+    c.output = "velocity";  // the workload the figures of docs/benchmarks.md were measured on
     c.method = v->method;
     c.equivnet_arch = v->arch;
     c.arch = v->net;
