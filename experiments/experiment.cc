@@ -56,7 +56,6 @@ Budget Budget::named(const std::string& name) {
   } else {
     throw std::invalid_argument("unknown budget '" + name + "': expected smoke, quick or paper");
   }
-  b.pusht.train = fm::pusht_recipe(name);  // recorded in config.json; preset() applies it
   return b;
 }
 
@@ -72,7 +71,7 @@ nlohmann::json Budget::to_json() const {
            {{"demos", pusht.demos},
             {"demo_counts", pusht.demo_counts},
             {"action_noise", pusht.action_noise},
-            {"train", pusht.train}}}};
+            {"train", fm::pusht_recipe(name)}}}};
 }
 
 std::string CellSpec::data_name() const {

@@ -43,9 +43,8 @@ struct Budget {
     int demos = 100;                // the zero-shot data set (e only)
     std::vector<int> demo_counts;   // the sample-efficiency sweep (e and g_r)
     double action_noise = 0.0;      // DART noise of the collection (fm::CollectOptions), px
-    // The TrainConfig fields of fm::pusht_recipe(budget) over the preset (a record for
-    // config.json: TrainConfig::preset(budget, "pusht") applies them).
-    nlohmann::json train = nlohmann::json::object();
+    // Its network and training: fm::pusht_recipe(name) over the preset, which
+    // fm::TrainConfig::preset(name, "pusht") applies (to_json records it as "train").
   } pusht;
 
   static Budget named(const std::string& name);  // throws on an unknown name

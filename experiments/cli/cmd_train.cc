@@ -47,8 +47,10 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
   cmd->add_flag("--quiet", args->quiet, "No progress output");
   cmd->callback([args] {
     namespace fm = symflow::fm;
-    // The preset `symflow reproduce` trains for this data's task at this budget.
-    fm::TrainConfig c = fm::TrainConfig::preset(args->budget, fm::load_dataset(args->data).task);
+    // The preset `symflow reproduce` trains for this data's task at this budget (the file is
+    // read once, here, and handed to train()).
+    const fm::DemoDataset demos = fm::load_dataset(args->data);
+    fm::TrainConfig c = fm::TrainConfig::preset(args->budget, demos.task);
     c.method = fm::parse_method(args->method);
     // Under mpirun: each batch is shared over the ranks, each rank on its share of the cores
     // (--set threads=N overrides).
@@ -76,7 +78,7 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     if (w.size() > 1) w.barrier();  // rank 0 may create it below: every rank looks first
     fm::TrainResult r;
     try {
-      r = fm::train(c, args->data, args->out, opt);
+      r = fm::train(c, demos, args->out, opt);
     } catch (...) {
       std::error_code ec;
       if (w.is_root() && !existed &&
