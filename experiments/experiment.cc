@@ -8,6 +8,7 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "common/stats.h"
 #include "flowmatch/policy.h"
 #include "flowmatch/trainer.h"
 #include "sims/video.h"
@@ -67,6 +68,8 @@ nlohmann::json Budget::to_json() const {
           {"eval_episodes", eval_episodes},
           {"render_episodes", render_episodes},
           {"methods", methods},
+          {"evaluation", "twins; episodes 1000000 + " + std::to_string(kEvalSeedStride) +
+                             " seed + i; g_r with mirrored noise"},
           {"pusht",
            {{"demos", pusht.demos},
             {"demo_counts", pusht.demo_counts},
@@ -180,6 +183,7 @@ CellResult result_from_cell(const CellSpec& spec, const nlohmann::json& cell) {
   res.spec = spec;
   res.e = fm::EvalResult::from_json(rec.at("eval_e"));
   res.gr = fm::EvalResult::from_json(rec.at("eval_g_r"));
+  res.twins = fm::TwinAgreement::from_json(rec.at("twins"));
   res.train_seconds = rec.at("train_seconds").get<double>();
   res.eval_seconds = rec.at("eval_seconds").get<double>();
   res.final_loss = rec.at("final_loss").get<double>();
@@ -221,23 +225,18 @@ nlohmann::json Experiment::compute_cell(const CellSpec& spec, const fs::path& ce
   const double train_seconds = now_seconds() - t;
 
   t = now_seconds();
-  // Each evaluation's record names the configuration and seed it was run with, taken from the
-  // options evaluate() received.
-  auto evaluate_in = [&](sims::MirrorSide config, nlohmann::json& record) {
-    fm::EvalOptions eo;
-    eo.episodes = budget_.eval_episodes;
-    eo.seed = 0;  // the same evaluation episodes for every method and seed (paired comparison)
-    eo.config = config;
-    if (sweep_.threads > 0) eo.threads = sweep_.threads;
-    fm::EvalResult r = fm::evaluate(run_dir.string(), eo);
-    record = r.to_json();
-    record["config"] = sims::config_name(eo.config);
-    record["seed"] = eo.seed;
-    return r;
-  };
-  nlohmann::json eval_e, eval_gr;
-  const fm::EvalResult e = evaluate_in(sims::MirrorSide::kE, eval_e);
-  const fm::EvalResult gr = evaluate_in(sims::MirrorSide::kGr, eval_gr);
+  fm::TwinEvalOptions eo;
+  eo.episodes = budget_.eval_episodes;
+  eo.seed = Budget::eval_seed(spec.seed);
+  if (sweep_.threads > 0) eo.threads = sweep_.threads;
+  const fm::TwinEvalResult ev = fm::evaluate_twins(run_dir.string(), eo);
+  const fm::EvalResult &e = ev.e, &gr = ev.gr;
+  // Each evaluation's record names the configuration and seed it was run with.
+  nlohmann::json eval_e = e.to_json(), eval_gr = gr.to_json();
+  eval_e["config"] = "e";
+  eval_gr["config"] = "g_r";
+  eval_e["seed"] = eval_gr["seed"] = eo.seed;
+  eval_gr["mirror_noise"] = true;
   const double eval_seconds = now_seconds() - t;
 
   std::string who = "[" + name_ + "]";
@@ -272,6 +271,7 @@ nlohmann::json Experiment::compute_cell(const CellSpec& spec, const fs::path& ce
                            {"success_total", 0.5 * (e.success_rate + gr.success_rate)},
                            {"eval_e", eval_e},
                            {"eval_g_r", eval_gr},
+                           {"twins", ev.twins.to_json()},
                            {"train_steps", tr.steps},
                            {"final_loss", tr.final_loss},
                            {"val_loss", tr.val_loss},
@@ -374,12 +374,122 @@ Aggregate aggregate(const std::vector<CellResult>& cells) {
   return {spread_of(e), spread_of(gr), spread_of(tot), spread_of(se), spread_of(sg)};
 }
 
+namespace {
+
+std::vector<uint8_t> pooled(const std::vector<CellResult>& cells, bool gr) {
+  std::vector<uint8_t> v;
+  for (const auto& c : cells) {
+    const auto& s = gr ? c.gr.success : c.e.success;
+    v.insert(v.end(), s.begin(), s.end());
+  }
+  return v;
+}
+
+std::string fixed(double v, int digits) {
+  char b[48];
+  std::snprintf(b, sizeof b, "%.*f", digits, v);
+  return b;
+}
+
+std::string p_value(double p) {
+  char b[48];
+  if (p < 1e-4)
+    std::snprintf(b, sizeof b, "%.1e", p);
+  else
+    std::snprintf(b, sizeof b, "%.4f", p);
+  return b;
+}
+
+std::string with_interval(const std::vector<uint8_t>& s, const Spread& over_seeds) {
+  int k = 0;
+  for (uint8_t x : s) k += x != 0;
+  const auto [lo, hi] = stats::wilson_interval(k, int(s.size()));
+  return std::to_string(k) + "/" + std::to_string(s.size()) + " = " +
+         fixed(s.empty() ? 0.0 : double(k) / double(s.size()), 2) + " [" + fixed(lo, 2) + ", " +
+         fixed(hi, 2) + "]; " + format_spread(over_seeds);
+}
+
+std::string mcnemar_cell(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
+  const stats::Paired p = stats::paired(a, b);
+  return std::to_string(p.only_a) + " / " + std::to_string(p.only_b) + ", p = " +
+         p_value(stats::mcnemar_exact_p(p.only_a, p.only_b));
+}
+
+bool is_placeholder(const std::vector<CellResult>& cells) {
+  for (const auto& c : cells)
+    if (c.e.episodes == 0) return true;
+  return cells.empty();
+}
+
+}  // namespace
+
+Table statistics_table(const std::vector<StatGroup>& groups) {
+  Table t;
+  t.header = {"data",
+              "method",
+              "seeds x episodes",
+              "e: successes [Wilson 95 %]; mean ± sd over seeds",
+              "g_r: successes [Wilson 95 %]; mean ± sd over seeds",
+              "e vs g_r: e only / g_r only, McNemar p",
+              "vs baseline in e: method only / baseline only, p",
+              "vs baseline in g_r: method only / baseline only, p",
+              "twins: outcomes agree",
+              "twins: trajectories agree",
+              "twins: median max obs deviation"};
+  for (const StatGroup& g : groups) {
+    if (is_placeholder(g.cells)) continue;
+    const Aggregate a = aggregate(g.cells);
+    const std::vector<uint8_t> e = pooled(g.cells, false), gr = pooled(g.cells, true);
+    std::vector<std::string> row = {
+        g.data, g.method,
+        std::to_string(g.cells.size()) + " x " + std::to_string(g.cells[0].e.episodes),
+        with_interval(e, a.e), with_interval(gr, a.gr), mcnemar_cell(e, gr)};
+    const StatGroup* base = nullptr;
+    for (const StatGroup& h : groups)
+      if (h.data == g.data && h.method == "baseline" && !is_placeholder(h.cells)) base = &h;
+    bool same_seeds = base && base != &g && base->cells.size() == g.cells.size();
+    for (size_t i = 0; same_seeds && i < g.cells.size(); ++i)
+      same_seeds = base->cells[i].spec.seed == g.cells[i].spec.seed &&
+                   base->cells[i].e.episodes == g.cells[i].e.episodes;
+    if (same_seeds) {
+      row.push_back(mcnemar_cell(e, pooled(base->cells, false)));
+      row.push_back(mcnemar_cell(gr, pooled(base->cells, true)));
+    } else {
+      row.push_back("-");
+      row.push_back("-");
+    }
+    int outcomes = 0, trajectories = 0, n = 0;
+    std::vector<double> dev;
+    for (const auto& c : g.cells) {
+      outcomes += c.twins.outcomes_agree;
+      trajectories += c.twins.trajectories_agree;
+      n += int(c.twins.diverged_at.size());
+      dev.insert(dev.end(), c.twins.obs_deviation.begin(), c.twins.obs_deviation.end());
+    }
+    row.push_back(std::to_string(outcomes) + "/" + std::to_string(n));
+    char tol[32];
+    std::snprintf(tol, sizeof tol, "%g", g.cells[0].twins.tolerance);
+    row.push_back(std::to_string(trajectories) + "/" + std::to_string(n) + " (tolerance " + tol +
+                  ")");
+    if (dev.empty()) {
+      row.push_back("-");
+    } else {
+      std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
+      char b[32];
+      std::snprintf(b, sizeof b, "%.2g", dev[dev.size() / 2]);
+      row.push_back(b);
+    }
+    t.rows.push_back(row);
+  }
+  return t;
+}
+
 bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, uint64_t seed,
                            const std::string& prefix, int size, int max_frames) {
   fm::Policy policy = fm::Policy::load(run_dir);
   auto env = fm::make_task_env(policy.model().task, policy.model().variant);
   env->reset(seed, config);
-  policy.reset(1, seed);
+  policy.reset(1, seed, /*mirror_noise=*/config == sims::MirrorSide::kGr);
   const int every = std::max(1, (env->max_steps() + max_frames - 1) / std::max(1, max_frames));
   std::vector<double> obs(env->obs_dim()), act(env->act_dim());
   std::vector<sims::Image> frames;

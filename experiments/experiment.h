@@ -47,6 +47,13 @@ struct Budget {
     // fm::TrainConfig::preset(name, "pusht") applies (to_json records it as "train").
   } pusht;
 
+  // The evaluation episodes of training seed s: kEvalSeedOffset + s * kEvalSeedStride + i,
+  // i < eval_episodes (fm::EvalOptions::seed = eval_seed(s)). Every method trained with seed s
+  // meets the same episodes (the paired comparisons), and every training seed other ones; each
+  // episode runs in e and as its mirror twin in g_r (fm::evaluate_twins).
+  static constexpr uint64_t kEvalSeedStride = 10000;
+  static uint64_t eval_seed(uint64_t training_seed) { return training_seed * kEvalSeedStride; }
+
   static Budget named(const std::string& name);  // throws on an unknown name
   nlohmann::json to_json() const;
 };
@@ -90,7 +97,8 @@ struct CellSpec {
 
 struct CellResult {
   CellSpec spec;
-  fm::EvalResult e, gr;
+  fm::EvalResult e, gr;     // the same episodes: gr[i] is the mirror twin of e[i]
+  fm::TwinAgreement twins;  // how closely the g_r rollouts mirrored the e ones
   double train_seconds = 0, eval_seconds = 0;
   double final_loss = 0;
   double expert_success = 0;  // of the demonstrations the cell trained on
@@ -111,8 +119,9 @@ class Experiment {
   std::string dataset(const std::string& task, const std::string& variant, fm::ConfigSet configs,
                       int demos);
 
-  // Trains the cell's policy with the budget's TrainConfig preset, evaluates it in e and in g_r
-  // (budget().eval_episodes each, evaluation seeds disjoint from the demonstrations), writes
+  // Trains the cell's policy with the budget's TrainConfig preset, evaluates it on
+  // budget().eval_episodes episodes of its training seed (Budget::eval_seed, disjoint from the
+  // demonstrations) in e and as their mirror twins in g_r (fm::evaluate_twins), writes
   // the cell file <out_dir>/cells/<run name>.json, appends its record to
   // <out_dir>/metrics.jsonl and, for seed 0, renders rollouts of the policy. A cell whose file
   // exists (an interrupted run started again) is read back instead of run; a file made with
@@ -168,9 +177,29 @@ struct Aggregate {
 };
 Aggregate aggregate(const std::vector<CellResult>& cells);
 
+// The cells of one (data set, method) over its training seeds, for statistics_table().
+struct StatGroup {
+  std::string data;    // the row's data label (task, variant, demonstrations)
+  std::string method;
+  std::vector<CellResult> cells;  // one per training seed
+};
+// The statistics a reviewer expects, one row per group (docs/results.md, "Statistics"):
+//  - successes pooled over seeds in e and in g_r, with Wilson 95 % intervals, and the mean and
+//    sample standard deviation over seeds;
+//  - the exact (binomial) McNemar test of e against g_r over the twin pairs (every seed's
+//    episode i in e against its mirror twin);
+//  - the exact McNemar test of the method against the group of the same data whose method is
+//    "baseline", in e and in g_r, over the pairs (seed, episode): both policies of a seed meet
+//    the same episodes (Budget::eval_seed);
+//  - the twins' agreement: episodes whose outcomes agree, whose trajectories stay within the
+//    tolerance, and the median over episodes of the largest observation deviation.
+// A group whose cells are placeholders (another rank's) is skipped.
+Table statistics_table(const std::vector<StatGroup>& groups);
+
 // Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png, keeping
 // at most `max_frames` evenly spaced frames (software rendering costs tens of ms a frame).
-// Returns whether the rollout succeeded.
+// The noise generator is seeded with `seed`, mirrored in g_r (Policy::reset's mirror_noise), so
+// the g_r render of a seed is the mirror twin of its e render. Returns whether it succeeded.
 bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, uint64_t seed,
                            const std::string& prefix, int size = 192, int max_frames = 60);
 

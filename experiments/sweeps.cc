@@ -16,12 +16,14 @@ Table demo_sweep(Experiment& x, const std::string& task, const std::string& vari
   for (const auto& m : b.methods) t.header.push_back(m + " (e / g_r / total)");
   std::map<std::string, Series> series;
   for (const auto& m : b.methods) series[m] = Series{m, {}, {}, {}};
+  std::vector<StatGroup> groups;
   for (int n : counts) {
     std::vector<std::string> row = {std::to_string(n)};
     for (const auto& m : b.methods) {
       std::vector<CellResult> cells;
       for (int s = 0; s < b.seeds; ++s)
         cells.push_back(x.run_cell({task, variant, configs, n, fm::parse_method(m), uint64_t(s)}));
+      groups.push_back({std::to_string(n) + " demos", m, cells});
       const Aggregate a = aggregate(cells);
       std::string cell =
           format_spread(a.e) + " / " + format_spread(a.gr) + " / " + format_spread(a.total);
@@ -35,6 +37,7 @@ Table demo_sweep(Experiment& x, const std::string& task, const std::string& vari
     t.rows.push_back(row);
   }
   x.write(t, stem);
+  x.write(statistics_table(groups), stem.string() + "_stats");
   FigureSpec fig;
   fig.title = title;
   fig.xlabel = "demonstrations";
@@ -67,6 +70,7 @@ Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
   fig.title = title;
   fig.ylabel = "success rate";
   fig.bars = true;
+  std::vector<StatGroup> groups;
   int cat = 0;
   for (size_t d = 0; d < datasets.size(); ++d) {
     std::vector<std::string> row = {row_labels[d]};
@@ -80,6 +84,7 @@ Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
         spec.seed = uint64_t(s);
         cells.push_back(x.run_cell(spec));
       }
+      groups.push_back({row_labels[d], b.methods[k], cells});
       const Aggregate a = aggregate(cells);
       row.push_back(format_spread(a.e));
       row.push_back(format_spread(a.gr));
@@ -98,6 +103,7 @@ Table method_comparison(Experiment& x, const std::vector<CellSpec>& datasets,
     t.rows.push_back(row);
   }
   x.write(t, stem);
+  x.write(statistics_table(groups), stem.string() + "_stats");
   x.plot(stem, fig, series);
   return t;
 }

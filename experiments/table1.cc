@@ -37,6 +37,7 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
   Experiment x(out_dir, budget, "table1", sweep);
   const std::vector<std::string> tasks = {"box_lift", "cabinet_open"};
   std::map<std::pair<std::string, std::string>, Aggregate> agg;  // (task, method)
+  std::vector<StatGroup> groups;
   for (const auto& task : tasks) {
     for (const auto& m : budget.methods) {
       std::vector<CellResult> cells;
@@ -44,6 +45,7 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
         cells.push_back(x.run_cell(
             {task, "", fm::ConfigSet::kE, budget.demos, fm::parse_method(m), uint64_t(s)}));
       agg[{task, m}] = aggregate(cells);
+      groups.push_back({task, m, cells});
     }
   }
 
@@ -68,6 +70,8 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
     t.rows.push_back(row);
   }
   x.write(t, out_dir / "table1");
+  const Table stats = statistics_table(groups);
+  x.write(stats, out_dir / "table1_stats");
 
   FigureSpec fig;
   fig.title = "Zero-shot mirror transfer (" + budget.name + " budget, " +
@@ -94,7 +98,7 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
   char head[96];
   std::snprintf(head, sizeof head, "Table I (%s budget, %.0f s):\n", budget.name.c_str(),
                 x.seconds());
-  x.print(head + t.markdown());
+  x.print(head + t.markdown() + "\nStatistics (table1_stats.md):\n" + stats.markdown());
 }
 
 }  // namespace symflow::exp

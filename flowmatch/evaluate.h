@@ -5,6 +5,12 @@
 // demonstration seeds 0..N-1 that collection uses) and draws its flow noise from a generator
 // seeded by (seed, i), so the result does not depend on the number of threads.
 //
+// evaluate_twins() runs every episode twice in lockstep: in e, and as its mirror twin in g_r
+// (the mirrored initial state, and the mirrored noise g a0 for every chunk). For an exactly
+// equivariant policy the g_r rollout is then the mirror image of the e rollout up to the
+// simulator's and float arithmetic's precision: a closed-loop equivariance test of the whole
+// system, reported per episode (TwinEvalResult).
+//
 // Example:
 //   fm::EvalOptions o;  o.config = sims::MirrorSide::kGr;  o.episodes = 50;
 //   fm::EvalResult r = fm::evaluate("runs/box_lift_symaug", o);
@@ -28,6 +34,9 @@ struct EvalOptions {
   int episodes = 50;
   uint64_t seed = 0;
   int threads = 2;
+  // In g_r: draw g a0 instead of a0 (Policy::reset's mirror_noise), so that episode i is the
+  // mirror twin of episode i in e with the same seed. Ignored in e.
+  bool mirror_noise = false;
 };
 
 struct EvalResult {
@@ -50,6 +59,37 @@ struct EvalResult {
   static EvalResult from_json(const nlohmann::json& j);
 };
 
+// Both configurations of the same episodes (evaluate_twins()).
+struct TwinEvalOptions {
+  int episodes = 50;
+  uint64_t seed = 0;
+  int threads = 2;
+  // A twin pair's trajectories agree while max_i |obs_g_r - g obs_e|_i stays at or below this,
+  // in the observation's own units (m, rad, px).
+  double tolerance = 1e-3;
+};
+
+// How far the g_r twins of a set of episodes stayed from the mirror images of the e rollouts.
+struct TwinAgreement {
+  double tolerance = 0;
+  // Per episode, over the control steps both twins ran: the largest deviation of the g_r twin's
+  // observation from the mirrored e observation, max_t max_i |obs_g_r(t)_i - (g obs_e(t))_i|,
+  // and of its action, max_t max_i |a_g_r(t)_i - (g a_e(t))_i| (a NaN counts as the largest
+  // double); the first step whose observation deviation exceeded the tolerance (-1: none).
+  std::vector<double> obs_deviation, act_deviation;
+  std::vector<int> diverged_at;
+  int outcomes_agree = 0;      // episodes whose twins both succeed or both fail
+  int trajectories_agree = 0;  // episodes with diverged_at == -1
+  nlohmann::json to_json() const;
+  static TwinAgreement from_json(const nlohmann::json& j);  // throws naming a missing key
+};
+
+struct TwinEvalResult {
+  EvalResult e;    // == evaluate() in e with the same seed
+  EvalResult gr;   // == evaluate() in g_r with mirror_noise
+  TwinAgreement twins;
+};
+
 // Rolls out `model` (e.g. Policy::load(run_dir).model() or Trainer::ema_model()) on clones of
 // `prototype`.
 EvalResult evaluate(std::shared_ptr<const PolicyModel> model, const sims::Env& prototype,
@@ -60,6 +100,11 @@ EvalResult evaluate(const std::string& run_dir, const EvalOptions& options);
 // The run folder on a given environment.
 EvalResult evaluate(const std::string& run_dir, const sims::Env& prototype,
                     const EvalOptions& options);
+
+// Every episode in e and its mirror twin in g_r, stepped together (one thread per pair).
+TwinEvalResult evaluate_twins(std::shared_ptr<const PolicyModel> model, const sims::Env& prototype,
+                              const TwinEvalOptions& options);
+TwinEvalResult evaluate_twins(const std::string& run_dir, const TwinEvalOptions& options);
 
 // The environment of a run's task: sims::make_env(task, variant), or ToyReachEnv for toy_reach.
 std::unique_ptr<sims::Env> make_task_env(const std::string& task, const std::string& variant);

@@ -171,9 +171,11 @@ Policy Policy::load(const std::string& run_dir) {
   return Policy(std::move(m));
 }
 
-void Policy::reset(int num_envs, uint64_t noise_seed) {
+void Policy::reset(int num_envs, uint64_t noise_seed, bool mirror_noise) {
   if (num_envs < 1) throw std::invalid_argument("Policy::reset: num_envs must be >= 1");
   num_envs_ = num_envs;
+  mirror_noise_ = mirror_noise;
+  if (mirror_noise && chunk_rep_.size() != model_->chunk_size()) chunk_rep_ = model_->chunk_rep();
   rngs_.clear();
   for (int b = 0; b < num_envs; ++b) rngs_.emplace_back(noise_seed + uint64_t(b));
   history_.assign(num_envs, std::vector<float>(model_->obs_size(), 0.0f));
@@ -183,7 +185,14 @@ void Policy::reset(int num_envs, uint64_t noise_seed) {
 }
 
 void Policy::draw_noise(int b, float* a0) {
-  for (int i = 0; i < model_->chunk_size(); ++i) a0[i] = float(nn::standard_normal(rngs_.at(b)));
+  const int n = model_->chunk_size();
+  float* out = a0;
+  if (mirror_noise_) {
+    ws_draw_.resize(size_t(n));
+    out = ws_draw_.data();
+  }
+  for (int i = 0; i < n; ++i) out[i] = float(nn::standard_normal(rngs_.at(b)));
+  if (mirror_noise_) chunk_rep_.apply(out, a0);
 }
 
 void Policy::sample(const float* obs_hist, const float* a0, float* chunk, int B) {

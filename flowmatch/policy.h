@@ -64,8 +64,11 @@ class Policy {
   int act_dim() const { return model_->act_dim(); }
 
   // Starts `num_envs` episodes: empties the histories and action queues. Environment b draws its
-  // noise from a generator seeded with noise_seed + b.
-  void reset(int num_envs, uint64_t noise_seed);
+  // noise from a generator seeded with noise_seed + b. With `mirror_noise`, every draw a0 is
+  // replaced by g a0 (the chunk's reflection applied to the same draw): the g_r twin of an
+  // episode run with the same seed and plain noise, so that an exactly equivariant policy's
+  // rollout from the mirrored state is the mirror image of the original one.
+  void reset(int num_envs, uint64_t noise_seed, bool mirror_noise = false);
   // One control step of every environment: obs (num_envs x d_obs) raw observations, actions
   // (num_envs x d_act) raw actions out. The first observation of an episode fills the whole
   // history (padding as in training); when an environment's queue of actions is empty a new chunk
@@ -74,13 +77,15 @@ class Policy {
   // Samples chunks without the run-time state: obs_hist (B x H x d_obs) raw observations, a0
   // (B x T_p x d_act) the initial noise in normalised units; chunk (B x T_p x d_act) raw actions.
   void sample(const float* obs_hist, const float* a0, float* chunk, int B);
-  // Draws a0 for environment b (T_p x d_act) from its generator.
+  // Draws a0 for environment b (T_p x d_act) from its generator (g a0 with mirror_noise).
   void draw_noise(int b, float* a0);
 
  private:
   std::shared_ptr<const PolicyModel> model_;
   std::unique_ptr<ad::Tape<float>> tape_;  // own tape (a Policy per thread)
   int num_envs_ = 0;
+  bool mirror_noise_ = false;
+  eq::SignedPerm chunk_rep_;                 // g on a chunk (T_p x d_act), for mirror_noise
   std::vector<nn::Rng> rngs_;                // per environment
   std::vector<std::vector<float>> history_;  // per environment (H x d_obs), oldest first
   std::vector<std::vector<float>> queue_;    // per environment: queued raw actions
@@ -89,7 +94,7 @@ class Policy {
   // Per-Policy workspace (the model is shared read-only; everything a call writes is here or on
   // tape_): sizes settle after the first chunk, so control steps then allocate nothing.
   std::vector<float> buf_obs_, buf_a_, scratch_;
-  std::vector<float> ws_hist_, ws_a0_, ws_chunk_;
+  std::vector<float> ws_hist_, ws_a0_, ws_chunk_, ws_draw_;
   std::vector<int> ws_need_;
 };
 

@@ -160,20 +160,24 @@ void expect_table_numbers_in_unit_range(const fs::path& stem) {
   EXPECT_GT(checked, 0);
 }
 
-// Re-evaluates a run folder in e and in g_r: each must be exactly the evaluation the metrics
-// recorded under its name (evaluation is deterministic and independent of the thread count).
+// Re-evaluates a run folder in e and in g_r (with the mirrored noise of the twins), on the
+// evaluation seed of its training seed: each must be exactly the evaluation the metrics recorded
+// under its name (evaluation is deterministic and independent of the thread count).
 void expect_reevaluation_matches(const fs::path& run_dir, const nlohmann::json& record,
                                  int episodes) {
   SCOPED_TRACE(run_dir.string());
+  const uint64_t seed = exp::Budget::eval_seed(record.at("seed").get<uint64_t>());
   for (const sims::MirrorSide config : {sims::MirrorSide::kE, sims::MirrorSide::kGr}) {
     fm::EvalOptions eo;
     eo.episodes = episodes;
-    eo.seed = 0;
+    eo.seed = seed;
     eo.threads = 1;
     eo.config = config;
+    eo.mirror_noise = true;  // ignored in e
     const fm::EvalResult r = fm::evaluate(run_dir.string(), eo);
     const std::string key = std::string("eval_") + sims::config_name(config);
     const nlohmann::json& ev = record.at(key);
+    EXPECT_EQ(ev.at("seed").get<uint64_t>(), seed) << key;
     EXPECT_EQ(ev.at("steps").get<std::vector<int>>(), r.steps) << key;
     EXPECT_EQ(ev.at("score").get<std::vector<double>>(), r.score) << key;
     const std::vector<int> success(r.success.begin(), r.success.end());
@@ -223,6 +227,24 @@ TEST_F(ReproduceSmoke, Table1) {
       expect_reevaluation_matches(
           root() / "table1" / "runs" / "cabinet_open-default-e-3" / "baseline" / "seed0", r,
           b.eval_episodes);
+  // The statistics: a row per (task, method), pooled over the seeds' episodes; the baseline
+  // has no comparison with itself, every other method one.
+  const auto stats =
+      nlohmann::json::parse(slurp((root() / "table1" / "table1_stats.json").string()));
+  ASSERT_EQ(stats.size(), 8u);
+  for (const auto& row : stats) {
+    const std::string against = row.at("vs baseline in e: method only / baseline only, p");
+    EXPECT_EQ(against == "-", row.at("method") == "baseline") << row.dump();
+    EXPECT_NE(row.at("e vs g_r: e only / g_r only, McNemar p").get<std::string>().find("p = "),
+              std::string::npos);
+    EXPECT_EQ(row.at("twins: outcomes agree").get<std::string>().substr(
+                  row.at("twins: outcomes agree").get<std::string>().find('/') + 1),
+              std::to_string(b.seeds * b.eval_episodes));
+  }
+  for (const auto& r : records) {
+    const auto tw = fm::TwinAgreement::from_json(r.at("twins"));
+    EXPECT_EQ(tw.obs_deviation.size(), size_t(b.eval_episodes));
+  }
   // The demonstrations are a valid data set from e only.
   fm::DemoDataset d =
       fm::load_dataset((root() / "table1" / "data" / "box_lift-default-e-3.h5").string());

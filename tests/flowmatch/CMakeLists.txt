@@ -18,3 +18,6 @@ symflow_test(flowmatch_transformer_test SOURCES transformer_test.cc LIBS flowmat
 # mpirun is tests/mpi/.
 symflow_test(flowmatch_data_parallel_test SOURCES data_parallel_test.cc LIBS flowmatch TIMEOUT 300
              LABELS threads)
+# The mirrored-noise twins: a closed-loop equivariance test (2 evaluation threads: tsan too).
+symflow_test(flowmatch_twin_eval_test SOURCES twin_eval_test.cc LIBS flowmatch TIMEOUT 120
+             LABELS threads)
