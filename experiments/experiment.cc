@@ -68,6 +68,7 @@ nlohmann::json Budget::to_json() const {
           {"eval_episodes", eval_episodes},
           {"render_episodes", render_episodes},
           {"methods", methods},
+          {"train_overrides", train_overrides},
           {"evaluation", "twins; episodes 1000000 + " + std::to_string(kEvalSeedStride) +
                              " seed + i; g_r with mirrored noise"},
           {"pusht",
@@ -89,11 +90,13 @@ std::string CellSpec::run_name() const {
 Experiment::Experiment(fs::path out_dir, Budget budget, std::string name, Sweep sweep)
     : out_(std::move(out_dir)), budget_(std::move(budget)), name_(std::move(name)),
       sweep_(sweep), t0_(sweep.started >= 0 ? sweep.started : now_seconds()) {
+  // "train" is the configuration every cell trains with, up to the cell's method and seed; made
+  // first, so that bad train overrides are refused before anything is written.
+  const fm::TrainConfig train = train_config(name_);
   fs::create_directories(out_);
   if (!reporting()) return;
-  // "train" is the configuration every cell trains with, up to the cell's method and seed.
   nlohmann::json cfg = {
-      {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train_config(name_))}};
+      {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train)}};
   write_file_atomic(out_ / "config.json", cfg.dump(2) + "\n");
   // The logs list this run's cells (resumed ones included), each once per listing.
   write_file_atomic(out_ / "metrics.jsonl", "");
@@ -119,6 +122,15 @@ fm::TrainConfig Experiment::train_config(const std::string& task) const {
   // The same preset as `symflow train --budget` on this task's data (clean-chunk output, the
   // Push-T recipe on pusht).
   fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name, task);
+  if (!budget_.train_overrides.empty()) {
+    for (const char* own : {"method", "seed", "budget"})
+      if (budget_.train_overrides.contains(own))
+        throw std::invalid_argument(std::string("the train overrides set '") + own +
+                                    "', which each cell sets itself (use --methods / --seeds / "
+                                    "--budget)");
+    cfg = fm::train_config_from_json(budget_.train_overrides, cfg);
+    cfg.validate();
+  }
   if (sweep_.threads > 0) cfg.threads = sweep_.threads;
   return cfg;
 }

@@ -36,6 +36,10 @@ struct Budget {
   int eval_episodes = 50;    // rollouts per configuration per seed
   int render_episodes = 1;   // rendered policy rollouts per configuration (first seed only)
   std::vector<std::string> methods = {"baseline", "symaug", "equivreg", "equivnet"};
+  // TrainConfig fields set for every cell on top of the preset (and Push-T's recipe), e.g.
+  // {"arch": "transformer", "equivnet_arch": "etransformer"} for the architecture ablation
+  // (`symflow reproduce --set`). A cell's method and seed are its own.
+  nlohmann::json train_overrides = nlohmann::json::object();
 
   // Push-T's recipe (reproduce pusht, docs/pusht.md): its own data sets and network. The other
   // tasks use the fields above and the TrainConfig preset of the budget's name.

@@ -20,6 +20,7 @@ struct ReproduceArgs {
   int episodes = 0;     // override the budget's evaluation rollouts per configuration (0: keep)
   int renders = -1;     // override the budget's rendered rollouts per configuration (-1: keep)
   int threads = 0;      // per process (0: the preset's; under MPI the cores shared by the ranks)
+  std::vector<std::string> overrides;  // --set key=value: TrainConfig fields for every cell
 };
 
 void run_reproduce(const ReproduceArgs& a) {
@@ -41,6 +42,7 @@ void run_reproduce(const ReproduceArgs& a) {
   if (a.seeds > 0) b.seeds = a.seeds;
   if (a.episodes > 0) b.eval_episodes = a.episodes;
   if (a.renders >= 0) b.render_episodes = a.renders;
+  b.train_overrides = parse_overrides(a.overrides);
   const std::filesystem::path out =
       a.out.empty() ? std::filesystem::path("results") / (a.which + "-" + a.budget)
                     : std::filesystem::path(a.out);
@@ -84,6 +86,10 @@ Register reg("reproduce", [](CLI::App& app) {
                   "Rendered policy rollouts per configuration of each seed-0 cell (default: the "
                   "budget's 1; 0: none)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--set", args->overrides,
+                  "Override a TrainConfig field of every cell, on top of the budget's preset (and "
+                  "Push-T's recipe), e.g. --set arch=transformer --set equivnet_arch=etransformer "
+                  "(repeatable; recorded in config.json and every cell)");
   cmd->add_option("--threads", args->threads,
                   "OpenMP threads per process for training and evaluation (default: the preset's "
                   "2; under mpirun the machine's cores shared by its ranks)");

@@ -21,13 +21,6 @@ struct TrainArgs {
   bool no_resume = false, quiet = false;
 };
 
-// "key=value" -> a JSON value: numbers and true/false as such, anything else a string.
-nlohmann::json parse_value(const std::string& v) {
-  auto j = nlohmann::json::parse(v, nullptr, false);
-  if (!j.is_discarded() && (j.is_number() || j.is_boolean())) return j;
-  return v;
-}
-
 symflow::cli::Register reg("train", [](CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();
   auto* cmd = app.add_subcommand("train", "Train a flow-matching policy (writes a run folder)");
@@ -57,14 +50,7 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     symflow::dist::Comm& w = symflow::cli::world();
     c.threads = symflow::cli::default_threads(c.threads);
     if (args->seed_set) c.seed = args->seed;
-    nlohmann::json o = nlohmann::json::object();
-    for (const std::string& kv : args->overrides) {
-      auto eq = kv.find('=');
-      if (eq == std::string::npos)
-        throw std::invalid_argument("--set '" + kv + "': expected key=value");
-      o[kv.substr(0, eq)] = parse_value(kv.substr(eq + 1));
-    }
-    c = fm::train_config_from_json(o, c);
+    c = fm::train_config_from_json(symflow::cli::parse_overrides(args->overrides), c);
     c.validate();
     fm::TrainOptions opt;
     opt.comm = &w;

@@ -11,6 +11,7 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -40,5 +41,10 @@ inline dist::Comm& world() { return *world_ptr(); }
 // OpenMP threads for each process when the user sets none: the machine's cores shared by the
 // ranks on it (under MPI), or `fallback` (one process).
 int default_threads(int fallback);
+
+// `--set key=value` options -> a JSON object of TrainConfig overrides: numbers and true/false as
+// such, anything else a string. Throws std::invalid_argument naming an item without '=' or with
+// an empty key.
+nlohmann::json parse_overrides(const std::vector<std::string>& items);
 
 }  // namespace symflow::cli

@@ -18,6 +18,21 @@
 
 namespace symflow::cli {
 
+nlohmann::json parse_overrides(const std::vector<std::string>& items) {
+  nlohmann::json o = nlohmann::json::object();
+  for (const std::string& kv : items) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw std::invalid_argument("--set '" + kv + "': expected key=value");
+    const std::string v = kv.substr(eq + 1);
+    auto j = nlohmann::json::parse(v, nullptr, false);
+    o[kv.substr(0, eq)] = !j.is_discarded() && (j.is_number() || j.is_boolean())
+                              ? j
+                              : nlohmann::json(v);
+  }
+  return o;
+}
+
 int default_threads(int fallback) {
   dist::Comm& w = world();
   if (w.size() == 1) return fallback;

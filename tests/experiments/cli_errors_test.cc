@@ -290,6 +290,8 @@ TEST(CliErrors, Eval) {
   expect_refused({"eval", "--run", out("no_such_run")}, {"no_such_run", "config.json"});
   expect_refused({"eval", "--run", toy_run(), "--config", "sideways"}, {"--config", "sideways"});
   expect_refused({"eval", "--run", toy_run(), "--episodes", "0"}, {"--episodes"});
+  expect_refused({"eval", "--run", toy_run(), "--config", "twins", "--tolerance", "-1"},
+                 {"--tolerance"});
   const std::string truncated_json = broken_run("truncated_json", [](const fs::path& d) {
     const std::string s = slurp(d / "config.json");
     spit(d / "config.json", s.substr(0, s.size() / 2));
@@ -326,6 +328,15 @@ TEST(CliErrors, Reproduce) {
                  {"--seeds"});
   expect_refused({"reproduce", "table1", "--budget", "smoke", "--episodes", "-3", "--out", o},
                  {"--episodes"});
+  expect_refused({"reproduce", "table1", "--budget", "smoke", "--set", "width", "--out", o},
+                 {"--set 'width'", "key=value"});
+  expect_refused({"reproduce", "table1", "--budget", "smoke", "--set", "bogus=1", "--out", o},
+                 {"unknown field 'bogus'"});
+  expect_refused({"reproduce", "table1", "--budget", "smoke", "--set", "seed=4", "--out", o},
+                 {"'seed'", "--seeds"});
+  expect_refused(
+      {"reproduce", "table1", "--budget", "smoke", "--set", "arch=lstm", "--out", o},
+      {"arch", "lstm"});
   spit(out_root() / "plain_file", "x");
   expect_refused({"reproduce", "table1", "--budget", "smoke", "--out", out("plain_file/sub")},
                  {"plain_file/sub"});

@@ -260,6 +260,49 @@ TEST_F(ReproduceSmoke, Table1) {
   }
 }
 
+// Budget::train_overrides (`symflow reproduce --set`) reach every cell's training, are recorded,
+// and a folder made with other overrides is not resumed into this run.
+TEST_F(ReproduceSmoke, TrainOverridesReachEveryCell) {
+  exp::Budget b = exp::Budget::named("smoke");
+  b.methods = {"baseline", "equivnet"};
+  b.eval_episodes = 1;
+  b.render_episodes = 0;
+  b.train_overrides = {{"arch", "transformer"}, {"equivnet_arch", "etransformer"},
+                       {"tf_width", 16},        {"heads", 2},
+                       {"tf_layers", 1},        {"steps", 20}};
+  exp::run_can_in_bowl(root() / "can", b);
+  const auto config = nlohmann::json::parse(slurp((root() / "can" / "config.json").string()));
+  EXPECT_EQ(config.at("budget").at("train_overrides"), b.train_overrides);
+  EXPECT_EQ(config.at("train").at("arch"), "transformer");
+  for (const char* m : {"baseline", "equivnet"}) {
+    const auto run = nlohmann::json::parse(slurp(
+        (root() / "can" / "runs" / "can_in_bowl-default-e-3" / m / "seed0" / "config.json")
+            .string()));
+    const auto& t = run.at("train");
+    EXPECT_EQ(t.at("arch"), "transformer") << m;
+    EXPECT_EQ(t.at("equivnet_arch"), "etransformer") << m;
+    EXPECT_EQ(t.at("tf_width"), 16) << m;
+    EXPECT_EQ(t.at("steps"), 20) << m;
+    EXPECT_EQ(t.at("method"), m);
+  }
+  exp::Budget other = b;
+  other.train_overrides["tf_width"] = 32;
+  EXPECT_THROW(
+      {
+        try {
+          exp::run_can_in_bowl(root() / "can", other);
+        } catch (const std::exception& e) {
+          EXPECT_NE(std::string(e.what()).find("different 'train'"), std::string::npos)
+              << e.what();
+          throw;
+        }
+      },
+      std::exception);
+  exp::Budget own = b;
+  own.train_overrides["seed"] = 3;
+  EXPECT_THROW(exp::run_can_in_bowl(root() / "can2", own), std::invalid_argument);
+}
+
 TEST_F(ReproduceSmoke, OtherExperiments) {
   exp::Budget b = exp::Budget::named("smoke");
   b.render_episodes = 0;
