@@ -40,7 +40,8 @@ Paired paired(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
 
 double mcnemar_exact_p(int b, int c) {
   if (b < 0 || c < 0)
-    throw std::invalid_argument("mcnemar_exact_p: negative count " + std::to_string(std::min(b, c)));
+    throw std::invalid_argument("mcnemar_exact_p: negative count " +
+                                std::to_string(std::min(b, c)));
   const int n = b + c, k = std::min(b, c);
   if (n == 0) return 1.0;
   // P[X <= k] for X ~ Binomial(n, 1/2), summed in log space (n can be a few thousand).
@@ -49,6 +50,41 @@ double mcnemar_exact_p(int b, int c) {
     tail += std::exp(std::lgamma(n + 1.0) - std::lgamma(i + 1.0) - std::lgamma(n - i + 1.0) -
                      n * std::log(2.0));
   return std::min(1.0, 2.0 * tail);
+}
+
+double wilcoxon_signed_rank_p(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size())
+    throw std::invalid_argument("wilcoxon_signed_rank_p: " + std::to_string(a.size()) +
+                                " against " + std::to_string(b.size()) + " values");
+  std::vector<double> d;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!std::isfinite(a[i]) || !std::isfinite(b[i]))
+      throw std::invalid_argument("wilcoxon_signed_rank_p: pair " + std::to_string(i) +
+                                  " is not finite");
+    if (a[i] != b[i]) d.push_back(a[i] - b[i]);
+  }
+  const size_t n = d.size();
+  if (n == 0) return 1.0;
+  std::vector<size_t> order(n);
+  for (size_t i = 0; i < n; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](size_t x, size_t y) { return std::abs(d[x]) < std::abs(d[y]); });
+  double w_plus = 0, ties = 0;
+  for (size_t i = 0; i < n;) {
+    size_t j = i;
+    while (j + 1 < n && std::abs(d[order[j + 1]]) == std::abs(d[order[i]])) ++j;
+    const double rank = 0.5 * double(i + j) + 1.0, t = double(j - i + 1);  // average, 1-based
+    for (size_t k = i; k <= j; ++k)
+      if (d[order[k]] > 0) w_plus += rank;
+    ties += t * t * t - t;
+    i = j + 1;
+  }
+  const double nn = double(n), mean = nn * (nn + 1) / 4;
+  const double var = nn * (nn + 1) * (2 * nn + 1) / 24 - ties / 48;
+  if (var <= 0) return 1.0;
+  const double diff = w_plus - mean;
+  const double z = (std::abs(diff) - 0.5 > 0 ? std::abs(diff) - 0.5 : 0.0) / std::sqrt(var);
+  return std::min(1.0, std::erfc(z / std::sqrt(2.0)));
 }
 
 }  // namespace symflow::stats

@@ -33,4 +33,11 @@ Paired paired(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b);
 // p = min(1, 2 P[X <= min(b, c)]). b + c == 0 gives 1.
 double mcnemar_exact_p(int b, int c);
 
+// Two-sided Wilcoxon signed-rank test of paired values (a[i] against b[i], e.g. the scores of
+// an episode and its mirror twin): the differences a - b, zeros dropped (Wilcoxon's rule),
+// ranked by magnitude with average ranks for ties; the normal approximation of W+ with the tie
+// correction of its variance and a continuity correction of 1/2. No non-zero difference gives 1.
+// Throws std::invalid_argument when the sizes differ or a value is not finite.
+double wilcoxon_signed_rank_p(const std::vector<double>& a, const std::vector<double>& b);
+
 }  // namespace symflow::stats

@@ -421,6 +421,15 @@ std::string with_interval(const std::vector<uint8_t>& s, const Spread& over_seed
          fixed(hi, 2) + "]; " + format_spread(over_seeds);
 }
 
+std::vector<double> pooled_scores(const std::vector<CellResult>& cells, bool gr) {
+  std::vector<double> v;
+  for (const auto& c : cells) {
+    const auto& s = gr ? c.gr.score : c.e.score;
+    v.insert(v.end(), s.begin(), s.end());
+  }
+  return v;
+}
+
 std::string mcnemar_cell(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
   const stats::Paired p = stats::paired(a, b);
   return std::to_string(p.only_a) + " / " + std::to_string(p.only_b) + ", p = " +
@@ -443,6 +452,7 @@ Table statistics_table(const std::vector<StatGroup>& groups) {
               "e: successes [Wilson 95 %]; mean ± sd over seeds",
               "g_r: successes [Wilson 95 %]; mean ± sd over seeds",
               "e vs g_r: e only / g_r only, McNemar p",
+              "score e / g_r, Wilcoxon p",
               "vs baseline in e: method only / baseline only, p",
               "vs baseline in g_r: method only / baseline only, p",
               "twins: outcomes agree",
@@ -456,6 +466,17 @@ Table statistics_table(const std::vector<StatGroup>& groups) {
         g.data, g.method,
         std::to_string(g.cells.size()) + " x " + std::to_string(g.cells[0].e.episodes),
         with_interval(e, a.e), with_interval(gr, a.gr), mcnemar_cell(e, gr)};
+    {
+      const std::vector<double> se = pooled_scores(g.cells, false);
+      const std::vector<double> sg = pooled_scores(g.cells, true);
+      double me = 0, mg = 0;
+      for (size_t i = 0; i < se.size(); ++i) {
+        me += se[i] / double(se.size());
+        mg += sg[i] / double(sg.size());
+      }
+      row.push_back(fixed(me, 3) + " / " + fixed(mg, 3) + ", p = " +
+                    p_value(stats::wilcoxon_signed_rank_p(se, sg)));
+    }
     const StatGroup* base = nullptr;
     for (const StatGroup& h : groups)
       if (h.data == g.data && h.method == "baseline" && !is_placeholder(h.cells)) base = &h;

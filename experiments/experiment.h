@@ -191,7 +191,8 @@ struct StatGroup {
 //  - successes pooled over seeds in e and in g_r, with Wilson 95 % intervals, and the mean and
 //    sample standard deviation over seeds;
 //  - the exact (binomial) McNemar test of e against g_r over the twin pairs (every seed's
-//    episode i in e against its mirror twin);
+//    episode i in e against its mirror twin), and the Wilcoxon signed-rank test of their
+//    episode scores (stats::wilcoxon_signed_rank_p; Push-T's coverage score);
 //  - the exact McNemar test of the method against the group of the same data whose method is
 //    "baseline", in e and in g_r, over the pairs (seed, episode): both policies of a seed meet
 //    the same episodes (Budget::eval_seed);

@@ -63,10 +63,12 @@ symflow::cli::Register reg("eval", [](CLI::App& app) {
       double dev = 0;
       for (double d : r.twins.obs_deviation) dev = std::max(dev, d);
       std::printf("twins: outcomes agree %d/%d (e only %d, g_r only %d, exact McNemar p = %.4g); "
+                  "scores e %.3f / g_r %.3f (Wilcoxon signed-rank p = %.4g); "
                   "trajectories within %g: %d/%d; largest observation deviation %.3g\n",
                   r.twins.outcomes_agree, o.episodes, p.only_a, p.only_b,
-                  symflow::stats::mcnemar_exact_p(p.only_a, p.only_b), o.tolerance,
-                  r.twins.trajectories_agree, o.episodes, dev);
+                  symflow::stats::mcnemar_exact_p(p.only_a, p.only_b), r.e.mean_score,
+                  r.gr.mean_score, symflow::stats::wilcoxon_signed_rank_p(r.e.score, r.gr.score),
+                  o.tolerance, r.twins.trajectories_agree, o.episodes, dev);
       if (!args->json.empty()) {
         nlohmann::json j = {{"run", args->run}, {"seed", args->seed}, {"e", r.e.to_json()},
                             {"g_r", r.gr.to_json()}, {"twins", r.twins.to_json()}};

@@ -3,7 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <stdexcept>
+#include <vector>
 
 namespace st = symflow::stats;
 
@@ -48,4 +50,22 @@ TEST(Stats, PairedCountsEveryCombination) {
   EXPECT_EQ(p.neither, 2);
   EXPECT_EQ(p.agree(), 4);
   EXPECT_THROW(st::paired(a, {1, 0}), std::invalid_argument);
+}
+
+TEST(Stats, WilcoxonSignedRankNormalApproximation) {
+  // Fisher's 15 paired differences (Darwin's plants): W- = 10 + 14 = 24, mean 60, variance 310;
+  // z = (24 - 60 + 1/2) / sqrt(310) = -2.0163, two-sided p = 0.043772 (0.040888 without the
+  // continuity correction).
+  const std::vector<double> d = {6, 8, 14, 16, 23, 24, 28, 29, 41, -48, 49, 56, 60, -67, 75};
+  const std::vector<double> zero(d.size(), 0.0);
+  EXPECT_NEAR(st::wilcoxon_signed_rank_p(d, zero), 0.0437723, 1e-6);
+  EXPECT_NEAR(st::wilcoxon_signed_rank_p(zero, d), 0.0437723, 1e-6);  // two-sided
+  // Ties: differences 1, 1, 1, -2, 3, 3 -> ranks 2, 2, 2, 4, 5.5, 5.5; W+ = 17, mean 10.5,
+  // variance 22.75 - (24 + 6) / 48 = 22.125; z = (17 - 10.5 - 1/2) / sqrt(22.125) = 1.27559,
+  // p = 0.202102.
+  const std::vector<double> a = {1, 1, 1, 0, 3, 3, 5}, b = {0, 0, 0, 2, 0, 0, 5};
+  EXPECT_NEAR(st::wilcoxon_signed_rank_p(a, b), 0.202102, 1e-6);
+  EXPECT_DOUBLE_EQ(st::wilcoxon_signed_rank_p(a, a), 1.0);  // no non-zero difference
+  EXPECT_THROW(st::wilcoxon_signed_rank_p(a, {1.0}), std::invalid_argument);
+  EXPECT_THROW(st::wilcoxon_signed_rank_p({1.0, NAN}, {0.0, 0.0}), std::invalid_argument);
 }
