@@ -3,12 +3,14 @@
 // (d_obs = 32 with a swap-and-negate reflection, d_act = 20, H = 2, T_p = 16), for the MLP and
 // the transformer velocity fields.
 //   flowmatch_train_step [--steps N] [--rounds R] [--budget smoke|quick|paper] [--threads T]
-//                        [--only TEXT]
+//                        [--only TEXT] [--alone]
 // Every variant's trainer is built and warmed up first; then R rounds each time N steps of every
 // variant in turn, so a drift of the machine's speed hits all of them alike. Printed per variant:
 // the median over rounds of its ms per step (wall and CPU, all threads) and the median over
 // rounds of its ratio to the baseline of its round: the MLP baseline for the MLP variants, the
 // transformer baseline for the transformer ones (and, for those, to the MLP baseline too).
+// --alone: only the --only variants, without their baselines (for profiling one variant; the
+// ratio columns are then not meaningful).
 #include <omp.h>
 #include <time.h>
 
@@ -40,8 +42,15 @@ int main(int argc, char** argv) {
   int steps = 30, threads = 2, rounds = 5;
   std::string budget = "paper";
   std::string only;  // run only the variants whose label contains this (and their baselines)
+  bool alone = false;
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) == "--alone") alone = true;
   for (int i = 1; i + 1 < argc; i += 2) {
     std::string a = argv[i];
+    if (a == "--alone") {
+      --i;
+      continue;
+    }
     if (a == "--steps") steps = std::atoi(argv[i + 1]);
     if (a == "--rounds") rounds = std::atoi(argv[i + 1]);
     if (a == "--budget") budget = argv[i + 1];
@@ -87,6 +96,12 @@ int main(int argc, char** argv) {
   const Variant* tf_baseline = &all[5];
   if (any_tf && std::find(chosen.begin(), chosen.end(), tf_baseline) == chosen.end())
     chosen.insert(chosen.begin() + 1, tf_baseline);
+  if (alone && !only.empty()) {
+    std::vector<const Variant*> asked;
+    for (const Variant* v : chosen)
+      if (std::string(v->label).find(only) != std::string::npos) asked.push_back(v);
+    chosen = asked;
+  }
   std::vector<std::unique_ptr<fm::Trainer>> trainers;
   for (const Variant* v : chosen) {
     fm::TrainConfig c = fm::TrainConfig::preset(budget);
