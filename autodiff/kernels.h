@@ -81,6 +81,7 @@ SYMFLOW_AD_BACKWARD(bw_log_softmax);
 SYMFLOW_AD_BACKWARD(bw_rms_norm);
 SYMFLOW_AD_BACKWARD(bw_layer_norm);
 SYMFLOW_AD_BACKWARD(bw_attention);
+SYMFLOW_AD_BACKWARD(bw_c2_attention);
 SYMFLOW_AD_BACKWARD(bw_mse);
 
 #undef SYMFLOW_AD_BACKWARD

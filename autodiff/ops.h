@@ -168,6 +168,15 @@ Var<T> attention(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> additive_mask);
 template <class T>
 Var<T> attention(Var<T> q, Var<T> k, Var<T> v, int heads, std::span<const uint8_t> keep,
                  Shape keep_shape);
+// Self-attention on the Fourier coordinates of regular features of C2 (eq::EMultiHeadAttention),
+// q, k, v packed as one c2_linear with stacked weights writes them: qkv (B, T, 6m) =
+// [q0 | k0 | v0 | q1 | k1 | v1] (each m columns; block 0 holds the trivial irrep's m copies,
+// block 1 the sign irrep's) -> (B, T, 2m) = [o0 | o1]. Head h (H divides m, p = m / H) holds
+// copies [h p, (h + 1) p) of both blocks: q_h = (q0[:, h p + i], q1[:, h p + i]) for i < p,
+// and likewise k_h, v_h, o_h; scores q_h . k_h / sqrt(2p). Equal to gathering every head's
+// columns, attention(q, k, v, H) and scattering the result back, without the copies.
+template <class T>
+Var<T> c2_attention(Var<T> qkv, int heads);
 
 // ---- Losses
 // -------------------------------------------------------------------------------------- mean((a -

@@ -3,9 +3,14 @@
 // Payload: in = {q, k, v, additive mask or -1}; heads = H, head_dim = Dk, mask_batched,
 // mask_kind (0 none, 1 additive, 2 boolean); scalar = 1/sqrt(Dk); list = boolean mask
 // (as int32); aux = probabilities P (B, H, Tq, Tk).
+// c2_attention: in = {qkv}; heads = H, head_dim = Dk = 2 p (p = m / H copies of each block per
+// head), cols = m; scalar = 1/sqrt(Dk); aux = P (B, H, T, T). The same kernels, reading each
+// head's columns from the two Fourier blocks in place (HeadLayout with S = 2).
 // Work is split over the B*H (batch, head) pairs: each writes only its own columns of the
 // output and of dq, dk, dv, so threads never share an output and results do not depend on the
 // thread count.
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -117,43 +122,60 @@ constexpr int64_t kMaxTransposedKeys = 64;
 
 inline int64_t round_up16(int64_t n) { return (n + 15) & ~int64_t(15); }
 
-// a (rows, ld) -> at (D, ldt): at[d * ldt + j] = a[j * ld + d] for j < rows, zero for
+// Where a head's D columns lie in a row: with S = 1 (attention) one run of D columns; with
+// S = 2 (c2_attention) two runs of D / 2, the second `seg` columns after the first. Column d of
+// the head is at (d / (D / S)) * seg + d % (D / S).
+
+// a (rows, ld) -> at (D, ldt): at[d * ldt + j] = a[j * ld + column d] for j < rows, zero for
 // rows <= j < ldt.
-template <class T, int D>
-void transpose_rows(const T* a, int64_t rows, int64_t ld, T* at, int64_t ldt) {
-  for (int d = 0; d < D; ++d) {
-    T* row = at + d * ldt;
-    for (int64_t j = 0; j < rows; ++j) row[j] = a[j * ld + d];
-    for (int64_t j = rows; j < ldt; ++j) row[j] = T(0);
-  }
+template <class T, int D, int S>
+void transpose_rows(const T* a, int64_t rows, int64_t ld, int64_t seg, T* at, int64_t ldt) {
+  constexpr int Ds = D / S;
+  for (int s = 0; s < S; ++s)
+    for (int d = 0; d < Ds; ++d) {
+      T* row = at + (s * Ds + d) * ldt;
+      const T* col = a + s * seg + d;
+      for (int64_t j = 0; j < rows; ++j) row[j] = col[j * ld];
+      for (int64_t j = rows; j < ldt; ++j) row[j] = T(0);
+    }
 }
 
-// s[j] = sum_d x[d] at[d * ldt + j] for j < ldt (vectorised over j).
-template <class T, int D>
-inline void row_times_transposed(const T* x, const T* at, int64_t ldt, T* s) {
+// s[j] = sum_d x[column d] at[d * ldt + j] for j < ldt (vectorised over j).
+template <class T, int D, int S>
+inline void row_times_transposed(const T* x, int64_t seg, const T* at, int64_t ldt, T* s) {
+  constexpr int Ds = D / S;
   for (int64_t j = 0; j < ldt; ++j) s[j] = T(0);
-  for (int d = 0; d < D; ++d) {
-    const T xd = x[d];
-    const T* row = at + d * ldt;
+  for (int sg = 0; sg < S; ++sg)
+    for (int d = 0; d < Ds; ++d) {
+      const T xd = x[sg * seg + d];
+      const T* row = at + (sg * Ds + d) * ldt;
 #pragma omp simd
-    for (int64_t j = 0; j < ldt; ++j) s[j] += xd * row[j];
-  }
+      for (int64_t j = 0; j < ldt; ++j) s[j] += xd * row[j];
+    }
 }
+
+// The row strides and segment offsets (S = 2) of q and k (and dq, dk), of v (and dv) and of the
+// output (and dO).
+struct HeadLayout {
+  int64_t ldq, ldv, ldo;
+  int64_t segq = 0, segv = 0, sego = 0;
+};
 
 // attention_forward_bh for fixed head sizes and Tk <= kMaxTransposedKeys: the same results up to
 // the order of each dot product's additions.
-template <class T, int DK, int DV>
+template <class T, int DK, int DV, int S>
 void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T* P,
                                      const T* mask, const int32_t* keep, int64_t Tq, int64_t Tk,
-                                     int64_t ldq, int64_t ldv, T sc) {
+                                     const HeadLayout& L, T sc) {
+  constexpr int DVs = DV / S;
   const int64_t ldt = round_up16(Tk);
   alignas(64) T kt[DK * kMaxTransposedKeys];
   alignas(64) T s[kMaxTransposedKeys];
-  transpose_rows<T, DK>(k, Tk, ldq, kt, ldt);
+  transpose_rows<T, DK, S>(k, Tk, L.ldq, L.segq, kt, ldt);
   constexpr T kNegInf = -std::numeric_limits<T>::infinity();
   for (int64_t i = 0; i < Tq; ++i) {
     T* p = P + i * Tk;
-    row_times_transposed<T, DK>(q + i * ldq, kt, ldt, s);
+    row_times_transposed<T, DK, S>(q + i * L.ldq, L.segq, kt, ldt, s);
     // S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
     // The masks are tested outside the loops: a vectorised `keep && !keep[j]` became a masked
     // load from keep's address even when keep is null, and a masked load from an invalid
@@ -168,36 +190,41 @@ void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T
         if (!keep[i * Tk + j]) p[j] = kNegInf;
     T mx = kNegInf;
     for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, p[j]);
-    T* oi = o + i * ldv;
+    T* oi = o + i * L.ldo;
     if (!softmax_row(p, Tk, mx)) {  // nothing to attend to
-      for (int e = 0; e < DV; ++e) oi[e] = T(0);
+      for (int sg = 0; sg < S; ++sg)
+        for (int e = 0; e < DVs; ++e) oi[sg * L.sego + e] = T(0);
       continue;
     }
     T acc[DV] = {};
     for (int64_t j = 0; j < Tk; ++j) {
       const T pj = p[j];
-      const T* vj = v + j * ldv;
+      const T* vj = v + j * L.ldv;
+      for (int sg = 0; sg < S; ++sg) {
 #pragma omp simd
-      for (int e = 0; e < DV; ++e) acc[e] += pj * vj[e];
+        for (int e = 0; e < DVs; ++e) acc[sg * DVs + e] += pj * vj[sg * L.segv + e];
+      }
     }
-    for (int e = 0; e < DV; ++e) oi[e] = acc[e];
+    for (int sg = 0; sg < S; ++sg)
+      for (int e = 0; e < DVs; ++e) oi[sg * L.sego + e] = acc[sg * DVs + e];
   }
 }
 
 // attention_backward_bh for fixed head sizes and Tk <= kMaxTransposedKeys (dP from transposed V).
-template <class T, int DK, int DV>
+template <class T, int DK, int DV, int S>
 void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const T* P,
                                       const T* dO, T* dq, T* dk, T* dv, int64_t Tq, int64_t Tk,
-                                      int64_t ldq, int64_t ldv, T sc) {
+                                      const HeadLayout& L, T sc) {
+  constexpr int DKs = DK / S, DVs = DV / S;
   const int64_t ldt = round_up16(Tk);
   alignas(64) T vt[DV * kMaxTransposedKeys];
   alignas(64) T ds[kMaxTransposedKeys];
-  transpose_rows<T, DV>(v, Tk, ldv, vt, ldt);
+  transpose_rows<T, DV, S>(v, Tk, L.ldv, L.segv, vt, ldt);
   for (int64_t i = 0; i < Tq; ++i) {
     const T* p = P + i * Tk;
-    const T* doi = dO + i * ldv;
+    const T* doi = dO + i * L.ldo;
     // dP_ij = dO_i . v_j; dV_j += P_ij dO_i.
-    row_times_transposed<T, DV>(doi, vt, ldt, ds);
+    row_times_transposed<T, DV, S>(doi, L.sego, vt, ldt, ds);
     T dot = 0;
 #pragma omp simd reduction(+ : dot)
     for (int64_t j = 0; j < Tk; ++j) dot += p[j] * ds[j];
@@ -205,31 +232,38 @@ void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const 
       for (int64_t j = 0; j < Tk; ++j) {
         const T pj = p[j];
         if (pj == T(0)) continue;
-        T* dvj = dv + j * ldv;
+        T* dvj = dv + j * L.ldv;
+        for (int sg = 0; sg < S; ++sg) {
 #pragma omp simd
-        for (int e = 0; e < DV; ++e) dvj[e] += pj * doi[e];
+          for (int e = 0; e < DVs; ++e) dvj[sg * L.segv + e] += pj * doi[sg * L.sego + e];
+        }
       }
     // dS_ij = P_ij (dP_ij - sum_l P_il dP_il), times sc for the q.k products.
     for (int64_t j = 0; j < Tk; ++j) ds[j] = sc * p[j] * (ds[j] - dot);
-    const T* qi = q + i * ldq;
+    const T* qi = q + i * L.ldq;
     if (dk)  // dK_j += dS_ij q_i.
       for (int64_t j = 0; j < Tk; ++j) {
         const T g = ds[j];
         if (g == T(0)) continue;
-        T* dkj = dk + j * ldq;
+        T* dkj = dk + j * L.ldq;
+        for (int sg = 0; sg < S; ++sg) {
 #pragma omp simd
-        for (int d = 0; d < DK; ++d) dkj[d] += g * qi[d];
+          for (int d = 0; d < DKs; ++d) dkj[sg * L.segq + d] += g * qi[sg * L.segq + d];
+        }
       }
     if (dq) {  // dQ_i += sum_j dS_ij k_j.
       T acc[DK] = {};
       for (int64_t j = 0; j < Tk; ++j) {
         const T g = ds[j];
-        const T* kj = k + j * ldq;
+        const T* kj = k + j * L.ldq;
+        for (int sg = 0; sg < S; ++sg) {
 #pragma omp simd
-        for (int d = 0; d < DK; ++d) acc[d] += g * kj[d];
+          for (int d = 0; d < DKs; ++d) acc[sg * DKs + d] += g * kj[sg * L.segq + d];
+        }
       }
-      T* dqi = dq + i * ldq;
-      for (int d = 0; d < DK; ++d) dqi[d] += acc[d];
+      T* dqi = dq + i * L.ldq;
+      for (int sg = 0; sg < S; ++sg)
+        for (int d = 0; d < DKs; ++d) dqi[sg * L.segq + d] += acc[sg * DKs + d];
     }
   }
 }
@@ -356,6 +390,7 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
   T* O = n.out;
   const T sc = static_cast<T>(n.scalar);
   const int64_t ldq = H * Dk, ldv = H * Dv;
+  const HeadLayout layout{ldq, ldv, ldv};
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
   auto run = [&](auto dk_tag, auto dv_tag) {
     constexpr int DK = decltype(dk_tag)::value, DV = decltype(dv_tag)::value;
@@ -371,8 +406,8 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
       const int32_t* keepb = keepv ? keepv + moff : nullptr;
       if constexpr (DK > 0 && DV > 0) {
         if (Tk <= kMaxTransposedKeys) {
-          attention_forward_bh_transposed<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb,
-                                                     Tq, Tk, ldq, ldv, sc);
+          attention_forward_bh_transposed<T, DK, DV, 1>(qb, kb, vb, ob, P + bh * Tq * Tk, mb,
+                                                        keepb, Tq, Tk, layout, sc);
           continue;
         }
       }
@@ -415,6 +450,7 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
   const int64_t B = nq.shape[0], Tq = nq.shape[1], Tk = nk.shape[1];
   const int64_t H = n.heads, Dk = n.head_dim, Dv = nv.shape[2] / H;
   const int64_t ldq = H * Dk, ldv = H * Dv;
+  const HeadLayout layout{ldq, ldv, ldv};
   const T* Q = nq.value;
   const T* K = nk.value;
   const T* V = nv.value;
@@ -432,9 +468,9 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
       const int64_t ov = b * Tk * ldv + h * Dv, oo = b * Tq * ldv + h * Dv;
       if constexpr (DK > 0 && DV > 0) {
         if (Tk <= kMaxTransposedKeys) {
-          attention_backward_bh_transposed<T, DK, DV>(
+          attention_backward_bh_transposed<T, DK, DV, 1>(
               Q + oq, K + ok, V + ov, P + bh * Tq * Tk, dO + oo, dQ ? dQ + oq : nullptr,
-              dK ? dK + ok : nullptr, dV ? dV + ov : nullptr, Tq, Tk, ldq, ldv, sc);
+              dK ? dK + ok : nullptr, dV ? dV + ov : nullptr, Tq, Tk, layout, sc);
           continue;
         }
       }
@@ -447,11 +483,161 @@ void detail::bw_attention(Tape<T>& t, const Node<T>& n) {
   dispatch_head_dims(Dk, Dv, run);
 }
 
+// ---- c2_attention ----------------------------------------------------------------------------
+
+namespace {
+
+// The generic kernels (head sizes other than 16, 32, 64, or more than kMaxTransposedKeys tokens)
+// read contiguous heads: c2_attention copies a head's rows out of the two blocks (and adds its
+// gradients back) through per-thread buffers on the tape.
+// src rows (ld apart) with columns [0, half) and [seg, seg + half) -> dst (rows, 2 half).
+template <class T>
+void pack_head(const T* src, int64_t rows, int64_t ld, int64_t seg, int64_t half, T* dst) {
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t d = 0; d < half; ++d) {
+      dst[r * 2 * half + d] = src[r * ld + d];
+      dst[r * 2 * half + half + d] = src[r * ld + seg + d];
+    }
+}
+
+// The inverse of pack_head: dst = src, or dst += src with kAdd.
+template <bool kAdd, class T>
+void unpack_head(const T* src, int64_t rows, int64_t ld, int64_t seg, int64_t half, T* dst) {
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t d = 0; d < half; ++d) {
+      T* a = dst + r * ld + d;
+      T* b = dst + r * ld + seg + d;
+      const T x = src[r * 2 * half + d], y = src[r * 2 * half + half + d];
+      if constexpr (kAdd) {
+        *a += x;
+        *b += y;
+      } else {
+        *a = x;
+        *b = y;
+      }
+    }
+}
+
+bool c2_fixed_kernels(int64_t D, int64_t Tn) {
+  return (D == 16 || D == 32 || D == 64) && Tn <= kMaxTransposedKeys;
+}
+
+}  // namespace
+
+template <class T>
+Var<T> c2_attention(Var<T> qkv, int heads) {
+  const char* who = "c2_attention";
+  Tape<T>& t = detail::tape_of(qkv, who);
+  const Shape& s = qkv.shape();
+  if (s.rank != 3 || s[2] < 6 || s[2] % 6 != 0)
+    fail(who, "qkv must be (B, T, 6 m) = [q0 | k0 | v0 | q1 | k1 | v1], got " + s.str());
+  const int64_t B = s[0], Tn = s[1], m = s[2] / 6;
+  if (heads <= 0 || m % heads != 0)
+    fail(who, "heads = " + std::to_string(heads) + " must divide the block width m = " +
+                  std::to_string(m) + " of qkv " + s.str());
+  const int64_t H = heads, p = m / H, D = 2 * p;
+  Var<T> y = t.record(Op::kC2Attention, Shape{B, Tn, 2 * m}, {qkv}, who);
+  T* P = t.scratch(B * H * Tn * Tn);
+  const int64_t per = 4 * Tn * D;  // the generic kernels' buffers: q, k, v, o of one head
+  T* buf = c2_fixed_kernels(D, Tn) ? nullptr : t.scratch(per * omp_get_max_threads());
+  Node<T>& n = t.node(y.id);
+  n.heads = static_cast<int32_t>(H);
+  n.head_dim = D;
+  n.cols = m;
+  n.scalar = 1.0 / std::sqrt(static_cast<double>(D));
+  n.aux = P;
+  const T* X = qkv.value();
+  T* O = n.out;
+  const T sc = static_cast<T>(n.scalar);
+  const HeadLayout L{6 * m, 6 * m, 2 * m, 3 * m, 3 * m, m};
+  const int64_t work = B * H * Tn * Tn * 2 * D;
+  dispatch_head_dims(D, D, [&](auto d_tag, auto) {
+    constexpr int DK = decltype(d_tag)::value;
+#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
+    for (int64_t bh = 0; bh < B * H; ++bh) {
+      const int64_t b = bh / H, h = bh % H;
+      const T* xb = X + b * Tn * 6 * m + h * p;
+      T* ob = O + b * Tn * 2 * m + h * p;
+      T* Pb = P + bh * Tn * Tn;
+      if constexpr (DK > 0) {
+        if (Tn <= kMaxTransposedKeys) {
+          attention_forward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, ob, Pb, nullptr,
+                                                        nullptr, Tn, Tn, L, sc);
+          continue;
+        }
+      }
+      T* w = buf + per * omp_get_thread_num();
+      T *qc = w, *kc = w + Tn * D, *vc = w + 2 * Tn * D, *oc = w + 3 * Tn * D;
+      pack_head(xb, Tn, 6 * m, 3 * m, p, qc);
+      pack_head(xb + m, Tn, 6 * m, 3 * m, p, kc);
+      pack_head(xb + 2 * m, Tn, 6 * m, 3 * m, p, vc);
+      attention_forward_bh<T, DK, DK>(qc, kc, vc, oc, Pb, nullptr, nullptr, Tn, Tn, D, D, D, D,
+                                      sc);
+      unpack_head<false>(oc, Tn, 2 * m, m, p, ob);
+    }
+  });
+  return y;
+}
+
+template <class T>
+void detail::bw_c2_attention(Tape<T>& t, const Node<T>& n) {
+  // attention's backward per (batch, head), q, k, v and their gradients in the blocks of qkv.
+  const Node<T>& nx = *input(t, n, 0);
+  T* dX = grad_of(t, n, 0);
+  if (!dX) return;
+  const int64_t B = nx.shape[0], Tn = nx.shape[1], m = n.cols, H = n.heads, D = n.head_dim;
+  const int64_t p = D / 2;
+  const T* X = nx.value;
+  const T* P = n.aux;
+  const T* dO = n.grad;
+  const T sc = static_cast<T>(n.scalar);
+  const HeadLayout L{6 * m, 6 * m, 2 * m, 3 * m, 3 * m, m};
+  // The generic kernels' buffers: q, k, v, dO, dq, dk, dv of one head and a row of dS.
+  const int64_t per = 7 * Tn * D + Tn;
+  T* buf = c2_fixed_kernels(D, Tn) ? nullptr : t.scratch(per * omp_get_max_threads());
+  const int64_t work = B * H * Tn * Tn * 2 * D;
+  dispatch_head_dims(D, D, [&](auto d_tag, auto) {
+    constexpr int DK = decltype(d_tag)::value;
+#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
+    for (int64_t bh = 0; bh < B * H; ++bh) {
+      const int64_t b = bh / H, h = bh % H;
+      const int64_t ox = b * Tn * 6 * m + h * p, oo = b * Tn * 2 * m + h * p;
+      const T* xb = X + ox;
+      T* dxb = dX + ox;
+      const T* Pb = P + bh * Tn * Tn;
+      if constexpr (DK > 0) {
+        if (Tn <= kMaxTransposedKeys) {
+          attention_backward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, Pb, dO + oo,
+                                                         dxb, dxb + m, dxb + 2 * m, Tn, Tn, L,
+                                                         sc);
+          continue;
+        }
+      }
+      T* w = buf + per * omp_get_thread_num();
+      const int64_t e = Tn * D;
+      T *qc = w, *kc = w + e, *vc = w + 2 * e, *doc = w + 3 * e;
+      T *dqc = w + 4 * e, *dkc = w + 5 * e, *dvc = w + 6 * e, *ds = w + 7 * e;
+      pack_head(xb, Tn, 6 * m, 3 * m, p, qc);
+      pack_head(xb + m, Tn, 6 * m, 3 * m, p, kc);
+      pack_head(xb + 2 * m, Tn, 6 * m, 3 * m, p, vc);
+      pack_head(dO + oo, Tn, 2 * m, m, p, doc);
+      std::fill(dqc, dqc + 3 * e, T(0));
+      attention_backward_bh<T, DK, DK>(qc, kc, vc, Pb, doc, dqc, dkc, dvc, ds, Tn, Tn, D, D, D, D,
+                                       sc);
+      unpack_head<true>(dqc, Tn, 6 * m, 3 * m, p, dxb);
+      unpack_head<true>(dkc, Tn, 6 * m, 3 * m, p, dxb + m);
+      unpack_head<true>(dvc, Tn, 6 * m, 3 * m, p, dxb + 2 * m);
+    }
+  });
+}
+
 #define SYMFLOW_INSTANTIATE(T)                                                                \
   template Var<T> attention<T>(Var<T>, Var<T>, Var<T>, int);                                  \
   template Var<T> attention<T>(Var<T>, Var<T>, Var<T>, int, Var<T>);                          \
   template Var<T> attention<T>(Var<T>, Var<T>, Var<T>, int, std::span<const uint8_t>, Shape); \
-  template void detail::bw_attention<T>(Tape<T>&, const Node<T>&);
+  template void detail::bw_attention<T>(Tape<T>&, const Node<T>&);                          \
+  template Var<T> c2_attention<T>(Var<T>, int);                                               \
+  template void detail::bw_c2_attention<T>(Tape<T>&, const Node<T>&);
 SYMFLOW_INSTANTIATE(float)
 SYMFLOW_INSTANTIATE(double)
 #undef SYMFLOW_INSTANTIATE

@@ -89,6 +89,8 @@ const char* op_name(Op op) {
       return "layer_norm";
     case Op::kAttention:
       return "attention";
+    case Op::kC2Attention:
+      return "c2_attention";
     case Op::kMSE:
       return "mse";
     case Op::kWeightedMSE:
@@ -497,6 +499,9 @@ void Tape<T>::run_backward_from(int32_t last) {
         break;
       case Op::kAttention:
         bw_attention(*this, n);
+        break;
+      case Op::kC2Attention:
+        bw_c2_attention(*this, n);
         break;
       case Op::kMSE:
       case Op::kWeightedMSE:

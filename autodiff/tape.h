@@ -112,6 +112,7 @@ enum class Op : uint8_t {
   kRMSNorm,
   kLayerNorm,
   kAttention,
+  kC2Attention,  // c2_attention: attention on q, k, v in C2 Fourier blocks (one packed input)
   kMSE,
   kWeightedMSE,
   kRepeat,

@@ -436,6 +436,73 @@ TEST(GradCheck, AttentionTransposedKeyKernelsWithMasks) {
   }
 }
 
+// c2_attention's reference: every head's columns gathered out of the blocks of qkv, attention,
+// and the output scattered back into the two blocks [o0 | o1].
+Var<double> c2_attention_by_gathers(Var<double> qkv, int H) {
+  const int64_t m = qkv.shape()[2] / 6, p = m / H;
+  std::vector<int32_t> cols[3], back(size_t(2 * m));
+  for (int x = 0; x < 3; ++x)
+    for (int64_t h = 0; h < H; ++h)
+      for (int64_t blk = 0; blk < 2; ++blk)
+        for (int64_t i = 0; i < p; ++i) {
+          if (x == 0) back[size_t(blk * m + h * p + i)] = int32_t(cols[0].size());
+          cols[x].push_back(int32_t(blk * 3 * m + x * m + h * p + i));
+        }
+  std::vector<int8_t> ones(cols[0].size(), 1);
+  Var<double> q = gather_cols(qkv, std::span<const int32_t>(cols[0]), ones);
+  Var<double> k = gather_cols(qkv, std::span<const int32_t>(cols[1]), ones);
+  Var<double> v = gather_cols(qkv, std::span<const int32_t>(cols[2]), ones);
+  return gather_cols(attention(q, k, v, H), std::span<const int32_t>(back), ones);
+}
+
+TEST(GradCheck, C2AttentionEveryKernelAndItsValue) {
+  // Head size 2p = 16 and 32 with 5 tokens take the kernels that read the blocks in place
+  // (transposed keys); 16 with 70 tokens and 2p = 6 take the row-by-row kernels on copied heads.
+  struct Case {
+    int64_t p, H, B, T;
+  };
+  for (const Case& c : {Case{8, 2, 2, 5}, Case{16, 2, 1, 4}, Case{8, 2, 1, 70}, Case{3, 3, 2, 4}}) {
+    const int64_t m = c.p * c.H;
+    P x = make("qkv", {c.B, c.T, 6 * m}, 70);
+    const std::string what = "p " + std::to_string(c.p) + ", " + std::to_string(c.H) +
+                             " heads, " + std::to_string(c.T) + " tokens";
+    GradCheckOptions o;
+    o.max_entries_per_param = 48;
+    GradCheckResult r = gradcheck(
+        [&](Tape<double>& t) { return weighted_sum(c2_attention(t.param(x), int(c.H))); }, {&x},
+        o);
+    EXPECT_TRUE(r.passed()) << what << ": " << r.summary();
+    // Value and gradient against the gathers.
+    Tape<double> t;
+    Var<double> a = t.input(x.value, true), b = t.input(x.value, true);
+    Var<double> got = c2_attention(a, int(c.H)), want = c2_attention_by_gathers(b, int(c.H));
+    ASSERT_EQ(got.shape().str(), want.shape().str()) << what;
+    ASSERT_EQ(got.shape()[2], 2 * m) << what;
+    for (int64_t e = 0; e < got.numel(); ++e)
+      ASSERT_NEAR(got.value()[e], want.value()[e], 1e-12) << what << " entry " << e;
+    t.backward(add(weighted_sum(got), weighted_sum(want)));
+    for (int64_t e = 0; e < x.value.numel(); ++e)
+      ASSERT_NEAR(a.grad()[e], b.grad()[e], 1e-12) << what << " gradient entry " << e;
+  }
+}
+
+TEST(GradCheck, C2AttentionRejectsBadShapes) {
+  Tape<double> t;
+  Tensor<double> x({2, 3, 12}), y({2, 3, 10});
+  auto message = [](auto&& f) -> std::string {
+    try {
+      f();
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(message([&] { c2_attention(t.input(x), 3); }).find("must divide the block width"),
+            std::string::npos);
+  EXPECT_NE(message([&] { c2_attention(t.input(y), 1); }).find("must be (B, T, 6 m)"),
+            std::string::npos);
+}
+
 TEST(GradCheck, CompositionTransformerBlock) {
   // x -> rms_norm -> q,k,v linears -> attention -> residual -> mlp -> residual, a (2, 4, 8) input.
   P x = make("x", {2, 4, 8}, 50), g = make("g", {8}, 51, 0.5, 1.5);
