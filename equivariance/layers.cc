@@ -311,6 +311,9 @@ EMultiHeadAttention<T>::EMultiHeadAttention(const Representation& rep, int heads
         for (int a = h * per; a < (h + 1) * per; ++a)
           to_heads_.push_back(basis->offset(i) + r * M + a);
     }
+  c2_ = wq_->is_c2_fused() && wk_->is_c2_fused() && wv_->is_c2_fused() &&
+        wo_->is_c2_fused() && basis->multiplicity(0) == basis->multiplicity(1) &&
+        wq_->bias_param() && !wk_->bias_param() && wv_->bias_param();
   from_heads_.assign(to_heads_.size(), 0);
   for (size_t k = 0; k < to_heads_.size(); ++k) from_heads_[to_heads_[k]] = static_cast<int32_t>(k);
   ones_.assign(to_heads_.size(), 1);
@@ -321,6 +324,19 @@ ad::Var<T> EMultiHeadAttention<T>::forward(ad::Var<T> x) const {
   if (x.shape().rank != 3)
     throw std::invalid_argument("EMultiHeadAttention: input must be (B, T, dim), got " +
                                 x.shape().str());
+  if (c2_) {
+    // One GEMM per Fourier block for q, k and v: W0 = [Wq0; Wk0; Wv0], W1 likewise, bias
+    // [bq | 0 | bv] (no key bias), so qkv = [q0 | k0 | v0 | q1 | k1 | v1], c2_attention's layout.
+    ad::Tape<T>& tape = *x.tape;
+    auto block = [&](const ELinear<T>& l, int b) { return tape.param(l.c2_block(b)); };
+    ad::Var<T> W0 = ad::concat({block(*wq_, 0), block(*wk_, 0), block(*wv_, 0)}, 0);
+    ad::Var<T> W1 = ad::concat({block(*wq_, 1), block(*wk_, 1), block(*wv_, 1)}, 0);
+    const int64_t m = wq_->c2_block(0).value.shape()[0];
+    ad::Var<T> b = ad::concat({tape.param(*wq_->bias_param()), tape.full(ad::Shape{m}, T(0)),
+                               tape.param(*wv_->bias_param())},
+                              0);
+    return wo_->forward(ad::c2_attention(ad::c2_linear(x, W0, W1, b), heads_));
+  }
   std::span<const int32_t> th(to_heads_), fh(from_heads_);
   std::span<const int8_t> ones(ones_);
   ad::Var<T> q = ad::gather_cols(wq_->forward(x), th, ones);

@@ -13,7 +13,9 @@
 //                components of each irrep copy.
 //   EMLP         rho_in -> regular^m -> ... -> rho_out with EPointwise activations.
 //   EMultiHeadAttention  q, k, v, o are ELinears; each head holds whole irrep copies, so every
-//                score q_h . k_h is invariant.
+//                score q_h . k_h is invariant. For regular features of C2, q, k and v are one
+//                ad::c2_linear (the three layers' blocks stacked) and ad::c2_attention reads the
+//                heads from its two Fourier blocks in place.
 //   ETransformerEncoder  pre-norm encoder on tokens (B, T, dim rho_in); learned positional
 //                embedding and an optional conditioning vector (e.g. a time embedding) enter
 //                through the invariant subspace only.
@@ -59,6 +61,11 @@ class ELinear : public nn::UnaryModule<T> {
   ad::Var<T> forward_act(ad::Var<T> x, const EPointwise<T>& act) const;
   // Whether forward runs as one ad::c2_linear (C2, both irreps in the input and the output).
   bool is_c2_fused() const { return c2_; }
+  // For a C2-fused layer: the invariant (block 0) and sign (block 1) blocks' coefficients
+  // (m_out, m_in), and the bias (nullptr without one); ops that stack several layers' weights
+  // read them (EMultiHeadAttention's q, k, v as one c2_linear).
+  const ad::Param<T>& c2_block(int block) const { return *blocks_[size_t(block)].coef; }
+  const ad::Param<T>* bias_param() const { return bias_; }
 
   const FourierBasis& in_basis() const { return *in_; }
   const FourierBasis& out_basis() const { return *out_; }
@@ -155,6 +162,7 @@ class EMultiHeadAttention : public nn::UnaryModule<T> {
 
  private:
   int heads_;
+  bool c2_ = false;  // regular^m of C2: the stacked c2_linear and ad::c2_attention
   std::unique_ptr<ELinear<T>> wq_, wk_, wv_, wo_;
   std::vector<int32_t> to_heads_, from_heads_;
   std::vector<int8_t> ones_;
