@@ -521,3 +521,70 @@ TEST(FourierBasis, PairwiseChangeOfBasisEqualsTheDenseOneWithItsGradient) {
 
 }  // namespace
 }  // namespace symflow::eq
+
+namespace symflow::eq {
+namespace {
+
+TEST(EMultiHeadAttention, C2StackedQKVEqualsSeparateLayersAndGathersAndIsEquivariant) {
+  // regular^16 of C2 with 2 heads: head size 16, the kernels that read the heads from the two
+  // Fourier blocks in place (the other C2 tests have head size 2, the copying kernels).
+  auto G = c2();
+  auto hid = multiple(regular(G), 16);
+  auto fb = FourierBasis::of(hid);
+  const int n = hid.dim(), B = 2, T = 5, H = 2;
+  nn::Rng rng(70);
+  EMultiHeadAttention<double> attn(hid, H, rng);
+  ELinear<double> wq(hid, hid, rng), wk(hid, hid, rng, {.bias = false}), wv(hid, hid, rng),
+      wo(hid, hid, rng);
+  // The separate layers get the attention's parameters (random biases too).
+  auto mine = attn.named_parameters();
+  std::vector<std::pair<std::string, ad::Param<double>*>> theirs;
+  for (auto [name, l] : {std::pair{"wq.", &wq}, {"wk.", &wk}, {"wv.", &wv}, {"wo.", &wo}})
+    for (auto& [pn, p] : l->named_parameters()) theirs.emplace_back(name + pn, p);
+  ASSERT_EQ(mine.size(), theirs.size());
+  for (size_t k = 0; k < mine.size(); ++k) {
+    ASSERT_EQ(mine[k].first, theirs[k].first);
+    ad::randomize(*mine[k].second, 71 + k);
+    theirs[k].second->value = mine[k].second->value;
+  }
+  RowMat X = random_rows(B * T, n, 72);
+  ad::Tape<double> t;
+  ad::Var<double> x = t.input(X.data(), {B, T, n});
+  ad::Var<double> got = attn.forward(x);
+  int gathers = 0, c2_attentions = 0;
+  for (int32_t i = 0; i < t.size(); ++i) {
+    gathers += t.node(i).op == ad::Op::kGatherCols;
+    c2_attentions += t.node(i).op == ad::Op::kC2Attention;
+  }
+  EXPECT_EQ(gathers, 0);
+  EXPECT_EQ(c2_attentions, 1);
+  // Head h: copies [8 h, 8 h + 8) of the trivial block, then the same of the sign block.
+  std::vector<int32_t> to_heads, from_heads(static_cast<size_t>(n));
+  for (int h = 0; h < H; ++h)
+    for (int blk = 0; blk < 2; ++blk)
+      for (int a = 0; a < 8; ++a) to_heads.push_back(blk * 16 + h * 8 + a);
+  for (int k = 0; k < n; ++k) from_heads[size_t(to_heads[size_t(k)])] = k;
+  std::vector<int8_t> ones(size_t(n), 1);
+  auto heads = [&](ad::Var<double> y) { return ad::gather_cols(y, to_heads, ones); };
+  ad::Var<double> a = ad::attention(heads(wq.forward(x)), heads(wk.forward(x)),
+                                    heads(wv.forward(x)), H);
+  ad::Var<double> want = wo.forward(ad::gather_cols(a, from_heads, ones));
+  double err = 0, mag = 0;
+  for (int64_t e = 0; e < want.numel(); ++e) {
+    err = std::max(err, std::abs(got.value()[e] - want.value()[e]));
+    mag = std::max(mag, std::abs(want.value()[e]));
+  }
+  EXPECT_LT(err, 1e-12);
+  EXPECT_GT(mag, 1e-2);
+  // Equivariant in the original coordinates, on every group element.
+  Net<double> f = [&](ad::Tape<double>&, ad::Var<double> xo) {
+    return fb->from_fourier(attn.forward(fb->to_fourier(xo)));
+  };
+  EXPECT_LT(equivariance_error<double>(f, hid, hid, X, {B, T, n}), 1e-12);
+  expect_gradcheck(attn, [&](ad::Tape<double>& t) {
+    return ad::sum(ad::square(attn.forward(t.input(X.data(), {B, T, n}))));
+  });
+}
+
+}  // namespace
+}  // namespace symflow::eq
