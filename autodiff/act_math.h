@@ -218,4 +218,26 @@ inline T act_derivative(T z, T y) {
   }
 }
 
+// y = act(z), and dy/dz into d: the values of act_forward and act_derivative, sharing the work
+// of the activations whose derivative needs the pre-activation (GELU's tanh, SiLU's sigmoid).
+// For layers that keep the derivative for backward instead of recomputing it there.
+template <Act A, class T>
+inline T act_forward_derivative(T z, T& d) {
+  if constexpr (A == Act::kSiLU) {
+    const T s = sigmoid_of(z);
+    d = s * (T(1) + z * (T(1) - s));
+    return z * s;
+  } else if constexpr (A == Act::kGELU) {
+    const T z2 = z * z;
+    const T t = tanh_of(T(kSqrt2OverPi) * (z + T(kGeluC) * z2 * z));
+    d = T(0.5) * (T(1) + t) +
+        T(0.5) * z * (T(1) - t * t) * T(kSqrt2OverPi) * (T(1) + T(3 * kGeluC) * z2);
+    return T(0.5) * z * (T(1) + t);
+  } else {
+    const T y = act_forward<A>(z);
+    d = act_derivative<A>(z, y);
+    return y;
+  }
+}
+
 }  // namespace symflow::ad::detail

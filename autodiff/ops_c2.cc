@@ -2,8 +2,10 @@
 // one op (two GEMMs straight into one output, bias and activation in one epilogue pass).
 //
 // Payload: in = {x, W0, W1, b (or -1)}; act; rows = R (rows of x flattened), cols = n0 (the
-// columns of x in the first block); aux = z (R, m0 + m1), the GEMM outputs plus bias, kept when
-// there is an activation and the node requires grad.
+// columns of x in the first block); aux = the activation's derivatives (R, 2m), aux[:, c] =
+// act'(u), aux[:, m + c] = act'(w) (below), kept when there is an activation and the node
+// requires grad: the forward has the pre-activations at hand (GELU's tanh of them, SiLU's
+// sigmoid), so backward needs no activation function at all.
 //
 // Forward: z = [x0 W0^T + b | x1 W1^T] with x0 = x[:, :n0], x1 = x[:, n0:]. Without activation
 // y = z. With one (m0 = m1 = m, the Fourier coordinates of regular^m), per copy c with
@@ -57,15 +59,22 @@ void run_blocks(int64_t macs, A&& block0, B&& block1) {
   }
 }
 
-// In place on one row z (2m): the activation in the regular basis (see the file comment).
-template <Act A, class T>
-inline void regular_act_row(const T* z, T* y, int64_t m) {
+// In place on one row y (2m), holding z: the activation in the regular basis (see the file
+// comment); with kKeep also its derivatives at u and w into d (2m).
+template <Act A, bool kKeep, class T>
+inline void regular_act_row(T* y, T* d, int64_t m) {
   const T h = T(detail::kInvSqrt2);
 #pragma omp simd
   for (int64_t c = 0; c < m; ++c) {
-    const T t = z[c], s = z[m + c];
-    const T pu = detail::act_forward<A>(h * (t + s));
-    const T pw = detail::act_forward<A>(h * (t - s));
+    const T t = y[c], s = y[m + c];
+    T pu, pw;
+    if constexpr (kKeep) {
+      pu = detail::act_forward_derivative<A>(h * (t + s), d[c]);
+      pw = detail::act_forward_derivative<A>(h * (t - s), d[m + c]);
+    } else {
+      pu = detail::act_forward<A>(h * (t + s));
+      pw = detail::act_forward<A>(h * (t - s));
+    }
     y[c] = h * (pu + pw);
     y[m + c] = h * (pu - pw);
   }
@@ -105,15 +114,15 @@ Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act) {
   Shape sy = sx;
   sy.dim[sx.rank - 1] = m;
   Var<T> y = t.record(Op::kC2Linear, sy, {x, W0, W1, b}, who);
-  const bool keep_z = act != Act::kNone && t.node(y.id).requires_grad;
-  T* z = keep_z ? t.scratch(R * m) : nullptr;
+  const bool keep = act != Act::kNone && t.node(y.id).requires_grad;
+  T* dact = keep ? t.scratch(R * m) : nullptr;
   Node<T>& nd = t.node(y.id);
   nd.act = act;
   nd.rows = R;
   nd.cols = n0;
-  nd.aux = z;
+  nd.aux = dact;
   T* yv = nd.out;
-  T* zv = keep_z ? z : yv;  // without a saved z the epilogue runs in place
+  T* zv = yv;  // the GEMMs write z there; the epilogue runs in place
   const T* xv = x.value();
   const T* w0 = W0.value();
   const T* w1 = W1.value();
@@ -130,7 +139,12 @@ Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act) {
       T* zr = zv + r * m;
       if (bv)
         for (int64_t j = 0; j < m0; ++j) zr[j] += bv[j];
-      if constexpr (A != Act::kNone) regular_act_row<A>(zr, yv + r * m, m0);
+      if constexpr (A != Act::kNone) {
+        if (dact)
+          regular_act_row<A, true>(zr, dact + r * m, m0);
+        else
+          regular_act_row<A, false>(zr, static_cast<T*>(nullptr), m0);
+      }
     }
   });
   return y;
@@ -151,28 +165,21 @@ void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
   const T* dz = nd.grad;
   if (nd.act != Act::kNone) {
     T* g = t.scratch(R * m);
-    const T* z = nd.aux;
+    const T* dact = nd.aux;
     const T h = T(detail::kInvSqrt2);
-    dispatch_act(nd.act, [&](auto tag) {
-      constexpr Act A = decltype(tag)::value;
 #pragma omp parallel for schedule(static) if (R * m >= kParallelElems)
-      for (int64_t r = 0; r < R; ++r) {
-        const T* zr = z + r * m;
-        const T* dyr = nd.grad + r * m;
-        T* gr = g + r * m;
+    for (int64_t r = 0; r < R; ++r) {
+      const T* dr = dact + r * m;
+      const T* dyr = nd.grad + r * m;
+      T* gr = g + r * m;
 #pragma omp simd
-        for (int64_t c = 0; c < m0; ++c) {
-          const T u = h * (zr[c] + zr[m0 + c]), w = h * (zr[c] - zr[m0 + c]);
-          // act_derivative reads y only for the activations whose derivative is a function of y.
-          const T yu = act_needs_input(A) ? T(0) : act_forward<A>(u);
-          const T yw = act_needs_input(A) ? T(0) : act_forward<A>(w);
-          const T du = act_derivative<A>(u, yu) * h * (dyr[c] + dyr[m0 + c]);
-          const T dw = act_derivative<A>(w, yw) * h * (dyr[c] - dyr[m0 + c]);
-          gr[c] = h * (du + dw);
-          gr[m0 + c] = h * (du - dw);
-        }
+      for (int64_t c = 0; c < m0; ++c) {
+        const T du = dr[c] * h * (dyr[c] + dyr[m0 + c]);
+        const T dw = dr[m0 + c] * h * (dyr[c] - dyr[m0 + c]);
+        gr[c] = h * (du + dw);
+        gr[m0 + c] = h * (du - dw);
       }
-    });
+    }
     dz = g;
   }
   if (db) add_column_sums(dz, m, R, m0, db);  // db (m0) += sum_r dz[r, :m0]

@@ -89,5 +89,30 @@ TEST(Activations, NonFiniteAndHugeInputsGiveTheLimits) {
   EXPECT_TRUE(std::isnan((act_derivative<Act::kGELUErf, float>(kNaN, kNaN))));
 }
 
+// act_forward_derivative (the fused c2_linear keeps the derivative from its forward) gives the
+// values of act_forward and act_derivative, in float and double.
+template <class T>
+void expect_forward_derivative_agree(T tol) {
+  for (Act a : {Act::kNone, Act::kReLU, Act::kSiLU, Act::kGELU, Act::kGELUErf, Act::kTanh,
+                Act::kSigmoid, Act::kMish}) {
+    dispatch_act(a, [&](auto tag) {
+      constexpr Act A = decltype(tag)::value;
+      for (int i = -400; i <= 400; ++i) {
+        const T z = T(i) / T(40) + T(0.0123);
+        T d = 0;
+        const T y = act_forward_derivative<A>(z, d);
+        const T y0 = act_forward<A>(z);
+        EXPECT_NEAR(y, y0, tol * (1 + std::abs(y0))) << act_name(a) << " z = " << z;
+        EXPECT_NEAR(d, (act_derivative<A>(z, y0)), tol) << act_name(a) << " z = " << z;
+      }
+    });
+  }
+}
+
+TEST(ActForwardDerivative, AgreesWithActForwardAndActDerivative) {
+  expect_forward_derivative_agree<float>(1e-6f);
+  expect_forward_derivative_agree<double>(1e-14);
+}
+
 }  // namespace
 }  // namespace symflow::ad::detail
