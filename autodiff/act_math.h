@@ -227,6 +227,16 @@ inline T act_forward_derivative(T z, T& d) {
     const T s = sigmoid_of(z);
     d = s * (T(1) + z * (T(1) - s));
     return z * s;
+  } else if constexpr (A == Act::kGELU && std::is_same_v<T, float>) {
+    // 0.5 (1 + tanh u) = s = 1 / (1 + e), e = e^{-2u}, and 0.5 (1 - tanh^2 u) = 2 s (1 - s) with
+    // 1 - s = e s (no cancellation): one exp and one division, no tanh polynomial and selects.
+    // -2u is clamped at 80 (s ~ 1.8e-35 stays normal, e s ~ 1; tanh u is -1 in float there).
+    const T z2 = z * z;
+    const T u = T(kSqrt2OverPi) * (z + T(kGeluC) * z2 * z);
+    const T e = exp_of(std::min(T(-2) * u, T(80)));
+    const T s = T(1) / (T(1) + e);
+    d = s + T(2) * z * s * (e * s) * T(kSqrt2OverPi) * (T(1) + T(3 * kGeluC) * z2);
+    return z * s;
   } else if constexpr (A == Act::kGELU) {
     const T z2 = z * z;
     const T t = tanh_of(T(kSqrt2OverPi) * (z + T(kGeluC) * z2 * z));
