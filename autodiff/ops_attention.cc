@@ -583,8 +583,12 @@ template <class T>
 void detail::bw_c2_attention(Tape<T>& t, const Node<T>& n) {
   // attention's backward per (batch, head), q, k, v and their gradients in the blocks of qkv.
   const Node<T>& nx = *input(t, n, 0);
-  T* dX = grad_of(t, n, 0);
+  // Unless another op has written dqkv already, every (batch, head) zeroes its own columns
+  // (in cache, in parallel) instead of a memset of the whole gradient before.
+  T beta = 1;
+  T* dX = detail::grad_gemm_of(t, n, 0, &beta);
   if (!dX) return;
+  const bool zero = beta == T(0);
   const int64_t B = nx.shape[0], Tn = nx.shape[1], m = n.cols, H = n.heads, D = n.head_dim;
   const int64_t p = D / 2;
   const T* X = nx.value;
@@ -605,6 +609,9 @@ void detail::bw_c2_attention(Tape<T>& t, const Node<T>& n) {
       const T* xb = X + ox;
       T* dxb = dX + ox;
       const T* Pb = P + bh * Tn * Tn;
+      if (zero)
+        for (int64_t r = 0; r < Tn; ++r)
+          for (int64_t c = 0; c < 6; ++c) std::fill_n(dxb + r * 6 * m + c * m, p, T(0));
       if constexpr (DK > 0) {
         if (Tn <= kMaxTransposedKeys) {
           attention_backward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, Pb, dO + oo,
