@@ -609,9 +609,18 @@ void detail::bw_c2_attention(Tape<T>& t, const Node<T>& n) {
       const T* xb = X + ox;
       T* dxb = dX + ox;
       const T* Pb = P + bh * Tn * Tn;
-      if (zero)
+      if (zero) {  // p = DK / 2 entries at 6 places of each row (a loop of fixed size)
         for (int64_t r = 0; r < Tn; ++r)
-          for (int64_t c = 0; c < 6; ++c) std::fill_n(dxb + r * 6 * m + c * m, p, T(0));
+          for (int64_t c = 0; c < 6; ++c) {
+            T* z = dxb + r * 6 * m + c * m;
+            if constexpr (DK > 0) {
+#pragma omp simd
+              for (int d = 0; d < DK / 2; ++d) z[d] = T(0);
+            } else {
+              for (int64_t d = 0; d < p; ++d) z[d] = T(0);
+            }
+          }
+      }
       if constexpr (DK > 0) {
         if (Tn <= kMaxTransposedKeys) {
           attention_backward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, Pb, dO + oo,
