@@ -140,18 +140,94 @@ void transpose_rows(const T* a, int64_t rows, int64_t ld, int64_t seg, T* at, in
     }
 }
 
-// s[j] = sum_d x[column d] at[d * ldt + j] for j < ldt (vectorised over j).
-template <class T, int D, int S>
-inline void row_times_transposed(const T* x, int64_t seg, const T* at, int64_t ldt, T* s) {
+// Query rows are taken NR at a time (fewer for wide heads, so that the sums stay in registers):
+// every key and value loaded serves NR rows, and the rows' sums are independent chains of
+// multiply-adds (one chain per row was bound by the multiply-add latency).
+template <int D>
+constexpr int row_block() {
+  return D <= 16 ? 4 : D <= 32 ? 2 : 1;
+}
+
+// s[r kMaxTransposedKeys + j] = sum_d x_r[column d] at[d ldt + j] for the NR rows x_r = x + r ld
+// and j < ldt (a multiple of 16).
+template <class T, int D, int S, int NR>
+inline void rows_times_transposed(const T* x, int64_t ld, int64_t seg, const T* at, int64_t ldt,
+                                  T* s) {
   constexpr int Ds = D / S;
-  for (int64_t j = 0; j < ldt; ++j) s[j] = T(0);
-  for (int sg = 0; sg < S; ++sg)
-    for (int d = 0; d < Ds; ++d) {
-      const T xd = x[sg * seg + d];
-      const T* row = at + (sg * Ds + d) * ldt;
+  for (int64_t j0 = 0; j0 < ldt; j0 += 16) {
+    T acc[NR][16] = {};
+    for (int sg = 0; sg < S; ++sg)
+      for (int d = 0; d < Ds; ++d) {
+        const T* row = at + (sg * Ds + d) * ldt + j0;
+        for (int r = 0; r < NR; ++r) {
+          const T xd = x[r * ld + sg * seg + d];
 #pragma omp simd
-      for (int64_t j = 0; j < ldt; ++j) s[j] += xd * row[j];
+          for (int jj = 0; jj < 16; ++jj) acc[r][jj] += xd * row[jj];
+        }
+      }
+    for (int r = 0; r < NR; ++r)
+      for (int jj = 0; jj < 16; ++jj) s[r * kMaxTransposedKeys + j0 + jj] = acc[r][jj];
+  }
+}
+
+// o_r[column e] = (or += with kAdd) sum_{j < n} w[r ldw + j] y_j[column e] for r < NR, with the
+// rows y_j = y + j ldy and o_r = o + r ldo.
+template <class T, int D, int S, int NR, bool kAdd>
+inline void rows_times_rows(const T* w, int64_t ldw, int64_t n, const T* y, int64_t ldy,
+                            int64_t segy, T* o, int64_t ldo, int64_t sego) {
+  constexpr int Ds = D / S;
+  T acc[NR][D] = {};
+  for (int64_t j = 0; j < n; ++j) {
+    const T* yj = y + j * ldy;
+    for (int r = 0; r < NR; ++r) {
+      const T wr = w[r * ldw + j];
+      for (int sg = 0; sg < S; ++sg) {
+#pragma omp simd
+        for (int e = 0; e < Ds; ++e) acc[r][sg * Ds + e] += wr * yj[sg * segy + e];
+      }
     }
+  }
+  for (int r = 0; r < NR; ++r)
+    for (int sg = 0; sg < S; ++sg)
+      for (int e = 0; e < Ds; ++e) {
+        T& out = o[r * ldo + sg * sego + e];
+        out = kAdd ? out + acc[r][sg * Ds + e] : acc[r][sg * Ds + e];
+      }
+}
+
+// y_j[column e] += sum_{r < NR} w[r ldw + j] x_r[column e] for j < n (rows y_j = y + j ldy,
+// x_r = x + r ldx); keys whose NR weights are all 0 (masked out) are skipped.
+template <class T, int D, int S, int NR>
+inline void add_rows_outer(const T* w, int64_t ldw, int64_t n, const T* x, int64_t ldx,
+                           int64_t segx, T* y, int64_t ldy, int64_t segy) {
+  constexpr int Ds = D / S;
+  for (int64_t j = 0; j < n; ++j) {
+    bool any = false;
+    for (int r = 0; r < NR; ++r) any = any || w[r * ldw + j] != T(0);
+    if (!any) continue;
+    T acc[D] = {};
+    for (int r = 0; r < NR; ++r) {
+      const T wr = w[r * ldw + j];
+      for (int sg = 0; sg < S; ++sg) {
+#pragma omp simd
+        for (int e = 0; e < Ds; ++e) acc[sg * Ds + e] += wr * x[r * ldx + sg * segx + e];
+      }
+    }
+    T* yj = y + j * ldy;
+    for (int sg = 0; sg < S; ++sg) {
+#pragma omp simd
+      for (int e = 0; e < Ds; ++e) yj[sg * segy + e] += acc[sg * Ds + e];
+    }
+  }
+}
+
+// Calls f(integral_constant<int, NR>{}, i0) for the row blocks of NR rows covering [0, rows),
+// then for the remaining rows one at a time.
+template <int NR, class F>
+inline void for_row_blocks(int64_t rows, F&& f) {
+  int64_t i0 = 0;
+  for (; i0 + NR <= rows; i0 += NR) f(std::integral_constant<int, NR>{}, i0);
+  for (; i0 < rows; ++i0) f(std::integral_constant<int, 1>{}, i0);
 }
 
 // The row strides and segment offsets (S = 2) of q and k (and dq, dk), of v (and dv) and of the
@@ -167,47 +243,39 @@ template <class T, int DK, int DV, int S>
 void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T* P,
                                      const T* mask, const int32_t* keep, int64_t Tq, int64_t Tk,
                                      const HeadLayout& L, T sc) {
-  constexpr int DVs = DV / S;
+  constexpr int NR = row_block<(DK > DV ? DK : DV)>();
   const int64_t ldt = round_up16(Tk);
   alignas(64) T kt[DK * kMaxTransposedKeys];
-  alignas(64) T s[kMaxTransposedKeys];
+  alignas(64) T s[NR * kMaxTransposedKeys];
   transpose_rows<T, DK, S>(k, Tk, L.ldq, L.segq, kt, ldt);
   constexpr T kNegInf = -std::numeric_limits<T>::infinity();
-  for (int64_t i = 0; i < Tq; ++i) {
-    T* p = P + i * Tk;
-    row_times_transposed<T, DK, S>(q + i * L.ldq, L.segq, kt, ldt, s);
-    // S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
-    // The masks are tested outside the loops: a vectorised `keep && !keep[j]` became a masked
-    // load from keep's address even when keep is null, and a masked load from an invalid
-    // address with an all-false mask takes a microcode assist (half the kernel's time).
-    if (mask) {
-      for (int64_t j = 0; j < Tk; ++j) p[j] = s[j] * sc + mask[i * Tk + j];
-    } else {
-      for (int64_t j = 0; j < Tk; ++j) p[j] = s[j] * sc;
-    }
-    if (keep)
-      for (int64_t j = 0; j < Tk; ++j)
-        if (!keep[i * Tk + j]) p[j] = kNegInf;
-    T mx = kNegInf;
-    for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, p[j]);
-    T* oi = o + i * L.ldo;
-    if (!softmax_row(p, Tk, mx)) {  // nothing to attend to
-      for (int sg = 0; sg < S; ++sg)
-        for (int e = 0; e < DVs; ++e) oi[sg * L.sego + e] = T(0);
-      continue;
-    }
-    T acc[DV] = {};
-    for (int64_t j = 0; j < Tk; ++j) {
-      const T pj = p[j];
-      const T* vj = v + j * L.ldv;
-      for (int sg = 0; sg < S; ++sg) {
-#pragma omp simd
-        for (int e = 0; e < DVs; ++e) acc[sg * DVs + e] += pj * vj[sg * L.segv + e];
+  for_row_blocks<NR>(Tq, [&](auto nr, int64_t i0) {
+    constexpr int R = decltype(nr)::value;
+    rows_times_transposed<T, DK, S, R>(q + i0 * L.ldq, L.ldq, L.segq, kt, ldt, s);
+    for (int r = 0; r < R; ++r) {
+      const int64_t i = i0 + r;
+      T* p = P + i * Tk;
+      const T* sr = s + r * kMaxTransposedKeys;
+      // S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
+      // The masks are tested outside the loops: a vectorised `keep && !keep[j]` became a
+      // masked load from keep's address even when keep is null, and a masked load from an
+      // invalid address with an all-false mask takes a microcode assist (half the kernel's time).
+      if (mask) {
+        for (int64_t j = 0; j < Tk; ++j) p[j] = sr[j] * sc + mask[i * Tk + j];
+      } else {
+        for (int64_t j = 0; j < Tk; ++j) p[j] = sr[j] * sc;
       }
+      if (keep)
+        for (int64_t j = 0; j < Tk; ++j)
+          if (!keep[i * Tk + j]) p[j] = kNegInf;
+      T mx = kNegInf;
+      for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, p[j]);
+      softmax_row(p, Tk, mx);  // all 0 when there is nothing to attend to: O_i = 0 below
     }
-    for (int sg = 0; sg < S; ++sg)
-      for (int e = 0; e < DVs; ++e) oi[sg * L.sego + e] = acc[sg * DVs + e];
-  }
+    // O_i = sum_j P_ij v_j.
+    rows_times_rows<T, DV, S, R, false>(P + i0 * Tk, Tk, Tk, v, L.ldv, L.segv, o + i0 * L.ldo,
+                                        L.ldo, L.sego);
+  });
 }
 
 // attention_backward_bh for fixed head sizes and Tk <= kMaxTransposedKeys (dP from transposed V).
@@ -215,57 +283,35 @@ template <class T, int DK, int DV, int S>
 void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const T* P,
                                       const T* dO, T* dq, T* dk, T* dv, int64_t Tq, int64_t Tk,
                                       const HeadLayout& L, T sc) {
-  constexpr int DKs = DK / S, DVs = DV / S;
+  constexpr int NR = row_block<(DK > DV ? DK : DV)>();
   const int64_t ldt = round_up16(Tk);
   alignas(64) T vt[DV * kMaxTransposedKeys];
-  alignas(64) T ds[kMaxTransposedKeys];
+  alignas(64) T ds[NR * kMaxTransposedKeys];
   transpose_rows<T, DV, S>(v, Tk, L.ldv, L.segv, vt, ldt);
-  for (int64_t i = 0; i < Tq; ++i) {
-    const T* p = P + i * Tk;
-    const T* doi = dO + i * L.ldo;
+  for_row_blocks<NR>(Tq, [&](auto nr, int64_t i0) {
+    constexpr int R = decltype(nr)::value;
+    const T* p0 = P + i0 * Tk;
     // dP_ij = dO_i . v_j; dV_j += P_ij dO_i.
-    row_times_transposed<T, DV, S>(doi, L.sego, vt, ldt, ds);
-    T dot = 0;
-#pragma omp simd reduction(+ : dot)
-    for (int64_t j = 0; j < Tk; ++j) dot += p[j] * ds[j];
+    rows_times_transposed<T, DV, S, R>(dO + i0 * L.ldo, L.ldo, L.sego, vt, ldt, ds);
     if (dv)
-      for (int64_t j = 0; j < Tk; ++j) {
-        const T pj = p[j];
-        if (pj == T(0)) continue;
-        T* dvj = dv + j * L.ldv;
-        for (int sg = 0; sg < S; ++sg) {
-#pragma omp simd
-          for (int e = 0; e < DVs; ++e) dvj[sg * L.segv + e] += pj * doi[sg * L.sego + e];
-        }
-      }
+      add_rows_outer<T, DV, S, R>(p0, Tk, Tk, dO + i0 * L.ldo, L.ldo, L.sego, dv, L.ldv, L.segv);
     // dS_ij = P_ij (dP_ij - sum_l P_il dP_il), times sc for the q.k products.
-    for (int64_t j = 0; j < Tk; ++j) ds[j] = sc * p[j] * (ds[j] - dot);
-    const T* qi = q + i * L.ldq;
-    if (dk)  // dK_j += dS_ij q_i.
-      for (int64_t j = 0; j < Tk; ++j) {
-        const T g = ds[j];
-        if (g == T(0)) continue;
-        T* dkj = dk + j * L.ldq;
-        for (int sg = 0; sg < S; ++sg) {
-#pragma omp simd
-          for (int d = 0; d < DKs; ++d) dkj[sg * L.segq + d] += g * qi[sg * L.segq + d];
-        }
-      }
-    if (dq) {  // dQ_i += sum_j dS_ij k_j.
-      T acc[DK] = {};
-      for (int64_t j = 0; j < Tk; ++j) {
-        const T g = ds[j];
-        const T* kj = k + j * L.ldq;
-        for (int sg = 0; sg < S; ++sg) {
-#pragma omp simd
-          for (int d = 0; d < DKs; ++d) acc[sg * DKs + d] += g * kj[sg * L.segq + d];
-        }
-      }
-      T* dqi = dq + i * L.ldq;
-      for (int sg = 0; sg < S; ++sg)
-        for (int d = 0; d < DKs; ++d) dqi[sg * L.segq + d] += acc[sg * DKs + d];
+    for (int r = 0; r < R; ++r) {
+      const T* p = p0 + r * Tk;
+      T* dsr = ds + r * kMaxTransposedKeys;
+      T dot = 0;
+#pragma omp simd reduction(+ : dot)
+      for (int64_t j = 0; j < Tk; ++j) dot += p[j] * dsr[j];
+      for (int64_t j = 0; j < Tk; ++j) dsr[j] = sc * p[j] * (dsr[j] - dot);
     }
-  }
+    // dK_j += dS_ij q_i; dQ_i += sum_j dS_ij k_j.
+    if (dk)
+      add_rows_outer<T, DK, S, R>(ds, kMaxTransposedKeys, Tk, q + i0 * L.ldq, L.ldq, L.segq, dk,
+                                  L.ldq, L.segq);
+    if (dq)
+      rows_times_rows<T, DK, S, R, true>(ds, kMaxTransposedKeys, Tk, k, L.ldq, L.segq,
+                                         dq + i0 * L.ldq, L.ldq, L.segq);
+  });
 }
 
 // Backward of one (batch, head); pointers offset as in the forward; dq/dk/dv may be null.
