@@ -254,23 +254,39 @@ void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T
     rows_times_transposed<T, DK, S, R>(q + i0 * L.ldq, L.ldq, L.segq, kt, ldt, s);
     for (int r = 0; r < R; ++r) {
       const int64_t i = i0 + r;
-      T* p = P + i * Tk;
-      const T* sr = s + r * kMaxTransposedKeys;
-      // S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i).
+      T* sr = s + r * kMaxTransposedKeys;
+      // S_ij = sc q_i . k_j + mask_ij; P_i = softmax(S_i), on the row padded to ldt with -inf
+      // (whole vectors, no scalar tail), then stored.
       // The masks are tested outside the loops: a vectorised `keep && !keep[j]` became a
       // masked load from keep's address even when keep is null, and a masked load from an
       // invalid address with an all-false mask takes a microcode assist (half the kernel's time).
       if (mask) {
-        for (int64_t j = 0; j < Tk; ++j) p[j] = sr[j] * sc + mask[i * Tk + j];
+        for (int64_t j = 0; j < Tk; ++j) sr[j] = sr[j] * sc + mask[i * Tk + j];
       } else {
-        for (int64_t j = 0; j < Tk; ++j) p[j] = sr[j] * sc;
+#pragma omp simd
+        for (int64_t j = 0; j < ldt; ++j) sr[j] *= sc;
       }
       if (keep)
         for (int64_t j = 0; j < Tk; ++j)
-          if (!keep[i * Tk + j]) p[j] = kNegInf;
+          if (!keep[i * Tk + j]) sr[j] = kNegInf;
+      for (int64_t j = Tk; j < ldt; ++j) sr[j] = kNegInf;
       T mx = kNegInf;
-      for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, p[j]);
-      softmax_row(p, Tk, mx);  // all 0 when there is nothing to attend to: O_i = 0 below
+#pragma omp simd reduction(max : mx)
+      for (int64_t j = 0; j < ldt; ++j) mx = std::max(mx, sr[j]);
+      T* p = P + i * Tk;
+      if (mx == kNegInf) {  // nothing to attend to: P_i = 0 and O_i = 0 below
+        for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
+        continue;
+      }
+      T sum = 0;
+#pragma omp simd reduction(+ : sum)
+      for (int64_t j = 0; j < ldt; ++j) {
+        sr[j] = detail::exp_of(sr[j] - mx);  // the padding and masked-out scores: exactly 0
+        sum += sr[j];
+      }
+      const T inv = T(1) / sum;
+#pragma omp simd
+      for (int64_t j = 0; j < Tk; ++j) p[j] = sr[j] * inv;
     }
     // O_i = sum_j P_ij v_j.
     rows_times_rows<T, DV, S, R, false>(P + i0 * Tk, Tk, Tk, v, L.ldv, L.segv, o + i0 * L.ldo,
