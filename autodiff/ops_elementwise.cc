@@ -101,21 +101,27 @@ void detail::bw_binary(Tape<T>& t, const Node<T>& n) {
   const T* dy = n.grad;
   const T* a = input(t, n, 0)->value;
   const T* b = input(t, n, 1)->value;
+  if (n.op == Op::kAdd || n.op == Op::kSub) {
+    // dx = +-dy: written outright when this is the first contribution to dx (no zeroing pass
+    // before; the residual connections of a transformer), else added.
+    for (int j = 0; j < 2; ++j) {
+      T beta = 1;
+      T* dx = detail::grad_gemm_of(t, n, j, &beta);
+      if (!dx) continue;
+      const T sg = (j == 1 && n.op == Op::kSub) ? T(-1) : T(1);
+      if (beta == T(0)) {  // dx is not initialised: no beta * dx (0 * NaN)
+#pragma omp parallel for simd schedule(static) if (N >= kParallelElems)
+        for (int64_t e = 0; e < N; ++e) dx[e] = sg * dy[e];
+      } else {
+#pragma omp parallel for simd schedule(static) if (N >= kParallelElems)
+        for (int64_t e = 0; e < N; ++e) dx[e] += sg * dy[e];
+      }
+    }
+    return;
+  }
   T* da = grad_of(t, n, 0);
   T* db = grad_of(t, n, 1);
   switch (n.op) {
-    case Op::kAdd:  // y = a + b
-      if (da)
-        for (int64_t e = 0; e < N; ++e) da[e] += dy[e];
-      if (db)
-        for (int64_t e = 0; e < N; ++e) db[e] += dy[e];
-      break;
-    case Op::kSub:  // y = a - b
-      if (da)
-        for (int64_t e = 0; e < N; ++e) da[e] += dy[e];
-      if (db)
-        for (int64_t e = 0; e < N; ++e) db[e] -= dy[e];
-      break;
     case Op::kMul:  // y = a * b
       if (da)
 #pragma omp parallel for schedule(static) if (N >= kParallelElems)
