@@ -6,6 +6,7 @@
 //                         forward + backward
 //   BM_C2Linear/<width>   ad::c2_linear (regular^(width/2) -> regular^(width/2), SiLU) against
 //                         ad::linear of the same width (BM_DenseLinear/<width>)
+//   BM_C2LinearFFN        c2_linear with GELU at the etransformer's FFN shape
 // Threads: OMP_NUM_THREADS (the kernels' own OpenMP loops).
 //   bench_autodiff_kernels [--benchmark_filter=Attention] [--benchmark_repetitions=5]
 #include <benchmark/benchmark.h>
@@ -75,6 +76,20 @@ void BM_C2Linear(benchmark::State& state) {
   });
 }
 BENCHMARK(BM_C2Linear)->Arg(256)->Arg(512)->Unit(benchmark::kMicrosecond);
+
+// The etransformer's first FFN layer at the paper budget: 256 x 19 tokens, regular^32 ->
+// regular^128, GELU (its epilogue is a large part of that layer).
+void BM_C2LinearFFN(benchmark::State& state) {
+  Param<float> x("x", {4864, 64}), W0("W0", {128, 32}), W1("W1", {128, 32}), b("b", {128});
+  randomize(x.value, 7, -1, 1);
+  randomize(W0.value, 8, -0.3, 0.3);
+  randomize(W1.value, 9, -0.3, 0.3);
+  randomize(b.value, 10, -0.1, 0.1);
+  run_steps(state, [&](Tape<float>& t) {
+    return c2_linear(t.param(x), t.param(W0), t.param(W1), t.param(b), Act::kGELU);
+  });
+}
+BENCHMARK(BM_C2LinearFFN)->Unit(benchmark::kMicrosecond);
 
 void BM_DenseLinear(benchmark::State& state) {
   const int64_t w = state.range(0);
