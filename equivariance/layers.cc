@@ -405,7 +405,11 @@ ad::Var<T> ETransformerEncoder<T>::forward(ad::Var<T> x, ad::Var<T> cond) const 
     // The trivial irrep's features are the first m0 of the Fourier layout.
     ad::Var<T> p = ad::slice(tape.param(*pos_), 0, 0, Tn);
     ad::Var<T> pf = ad::concat({p, tape.full(ad::Shape{Tn, n - m0}, T(0))}, 1);
-    h = ad::add(h, ad::repeat(pf, 0, B));
+    // (B, T, n) seen as (B, T n) plus the row (T n), as nn::LearnedPositionalEmbedding (one pass;
+    // repeat + add made a (B, T, n) copy first).
+    h = ad::reshape(ad::add_row(ad::reshape(h, ad::Shape{B, Tn * n}),
+                                ad::reshape(pf, ad::Shape{Tn * n})),
+                    ad::Shape{B, Tn, n});
   }
   if (cond_) {
     if (!cond.valid() || cond.shape().rank != 2 || cond.shape()[0] != B ||
