@@ -388,13 +388,21 @@ Aggregate aggregate(const std::vector<CellResult>& cells) {
 
 namespace {
 
-std::vector<uint8_t> pooled(const std::vector<CellResult>& cells, bool gr) {
-  std::vector<uint8_t> v;
+// The per-episode values `field` (e.g. &fm::EvalResult::success) of every cell's e or g_r
+// evaluation, one seed after another.
+template <class V>
+std::vector<V> pooled(const std::vector<CellResult>& cells, bool gr,
+                      std::vector<V> fm::EvalResult::*field) {
+  std::vector<V> v;
   for (const auto& c : cells) {
-    const auto& s = gr ? c.gr.success : c.e.success;
+    const std::vector<V>& s = (gr ? c.gr : c.e).*field;
     v.insert(v.end(), s.begin(), s.end());
   }
   return v;
+}
+
+std::vector<uint8_t> pooled(const std::vector<CellResult>& cells, bool gr) {
+  return pooled(cells, gr, &fm::EvalResult::success);
 }
 
 std::string fixed(double v, int digits) {
@@ -422,12 +430,7 @@ std::string with_interval(const std::vector<uint8_t>& s, const Spread& over_seed
 }
 
 std::vector<double> pooled_scores(const std::vector<CellResult>& cells, bool gr) {
-  std::vector<double> v;
-  for (const auto& c : cells) {
-    const auto& s = gr ? c.gr.score : c.e.score;
-    v.insert(v.end(), s.begin(), s.end());
-  }
-  return v;
+  return pooled(cells, gr, &fm::EvalResult::score);
 }
 
 std::string mcnemar_cell(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
