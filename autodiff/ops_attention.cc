@@ -273,6 +273,13 @@ void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T
       T mx = kNegInf;
 #pragma omp simd reduction(max : mx)
       for (int64_t j = 0; j < ldt; ++j) mx = std::max(mx, sr[j]);
+      // OpenMP lets each lane of a max reduction start at the type's lowest() (Clang does; GCC
+      // starts at -inf), so a row of -inf scores can reduce to lowest(): then find the exact
+      // maximum (this path is taken only by rows with nothing, or next to nothing, to attend to).
+      if (!(mx > std::numeric_limits<T>::lowest())) {
+        mx = kNegInf;
+        for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, sr[j]);
+      }
       T* p = P + i * Tk;
       if (mx == kNegInf) {  // nothing to attend to: P_i = 0 and O_i = 0 below
         for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
