@@ -121,7 +121,8 @@ void Experiment::print(const std::string& text) const {
 fm::TrainConfig Experiment::train_config(const std::string& task) const {
   // The same preset as `symflow train --budget` on this task's data (clean-chunk output, the
   // Push-T recipe on pusht).
-  fm::TrainConfig cfg = fm::TrainConfig::preset(budget_.name, task);
+  fm::TrainConfig cfg =
+      fm::TrainConfig::preset(budget_.name, task, fm::arch_of(budget_.train_overrides));
   if (!budget_.train_overrides.empty()) {
     for (const char* own : {"method", "seed", "budget"})
       if (budget_.train_overrides.contains(own))

@@ -37,8 +37,9 @@ struct Budget {
   int render_episodes = 1;   // rendered policy rollouts per configuration (first seed only)
   std::vector<std::string> methods = {"baseline", "symaug", "equivreg", "equivnet"};
   // TrainConfig fields set for every cell on top of the preset (and Push-T's recipe), e.g.
-  // {"arch": "transformer", "equivnet_arch": "etransformer"} for the architecture ablation
-  // (`symflow reproduce --set`). A cell's method and seed are its own.
+  // {"arch": "mlp"} for the MLP rows of the architecture ablation (`symflow reproduce --set`;
+  // an "arch" here selects that network's preset, fm::TrainConfig::preset). A cell's method and
+  // seed are its own.
   nlohmann::json train_overrides = nlohmann::json::object();
 
   // Push-T's recipe (reproduce pusht, docs/pusht.md): its own data sets and network. The other

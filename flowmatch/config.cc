@@ -65,7 +65,38 @@ nlohmann::json pusht_recipe(const std::string& budget) {
   return nlohmann::json::object();
 }
 
-TrainConfig TrainConfig::preset(const std::string& budget, const std::string& task) {
+nlohmann::json transformer_recipe(const std::string& budget) {
+  // baseline, symaug and equivreg on the plain transformer, equivnet on the etransformer of the
+  // same width and depth (the paper's networks; docs/flowmatch.md "The default networks").
+  nlohmann::json j = {{"arch", "transformer"}, {"equivnet_arch", "etransformer"}};
+  if (budget == "smoke") {
+    j.update({{"tf_width", 16}, {"tf_layers", 1}, {"heads", 2}});
+  } else if (budget == "quick") {
+    // A quarter of the paper's token width, a quarter of its batch: 3.4 ms a step on 2 cores
+    // against 22 ms for the paper's shape at batch 128, so that Table I (quick) stays within
+    // `make demo`'s 15 minutes. Measured on box_lift, 50 demos, seed 0, 20 twins (baseline, e /
+    // g_r): this shape at 4000 steps, lr 1e-3 8/20 / 5/20, lr 2e-3 12/20 / 9/20, lr 3e-3 10 / 8;
+    // one layer of it at 3000 steps of batch 128 1/20 / 2/20; the paper's shape at 10000 steps of
+    // batch 128 (346 s) 15/20 / 10/20; the quick MLP 13/20 / 12/20.
+    j.update({{"tf_width", 32}, {"tf_layers", 2}, {"heads", 2}, {"batch_size", 64},
+              {"steps", 4000}, {"lr", 2e-3}});
+  }
+  // paper: the struct's transformer sizes (tf_width 64, 2 layers, 4 heads), 6000 steps of 256.
+  return j;
+}
+
+std::string default_arch(const std::string& task) {
+  return task.empty() || task == "pusht" ? "mlp" : "transformer";
+}
+
+std::string arch_of(const nlohmann::json& overrides) {
+  if (overrides.is_object() && overrides.contains("arch") && overrides["arch"].is_string())
+    return overrides["arch"].get<std::string>();
+  return "";
+}
+
+TrainConfig TrainConfig::preset(const std::string& budget, const std::string& task,
+                                const std::string& arch) {
   TrainConfig c;
   c.budget = budget;
   if (budget == "smoke") {
@@ -101,7 +132,14 @@ TrainConfig TrainConfig::preset(const std::string& budget, const std::string& ta
   // 20000 steps; the quick start's symaug policy 0/50 in e and g_r, loss 0.78); with "clean" a
   // quick baseline opens the cabinet 11/20 (docs/results.md, "The fix that made policies work").
   c.output = "clean";
-  if (task == "pusht") c = train_config_from_json(pusht_recipe(budget), c);
+  const std::string a = arch.empty() ? default_arch(task) : arch;
+  if (a == "transformer") {
+    c = train_config_from_json(transformer_recipe(budget), c);
+  } else if (a != "mlp") {
+    throw std::invalid_argument("TrainConfig.arch: '" + a + "', expected mlp or transformer");
+  } else if (task == "pusht") {
+    c = train_config_from_json(pusht_recipe(budget), c);
+  }
   return c;
 }
 

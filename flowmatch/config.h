@@ -107,11 +107,14 @@ struct TrainConfig {
   int64_t checkpoint_every = 1000;  // checkpoint period (steps); the last step always saves
   std::string budget = "paper";
 
-  // The preset of `budget` ("smoke", "quick", "paper") for demonstrations of `task`: exactly
-  // what `symflow reproduce` trains for that task at that budget, and what `symflow train
-  // --budget` starts from. Every task predicts the clean chunk (output = "clean"); "pusht" gets
-  // the Push-T recipe (pusht_recipe). Throws on another budget name.
-  static TrainConfig preset(const std::string& budget, const std::string& task = "");
+  // The preset of `budget` ("smoke", "quick", "paper") for demonstrations of `task` with the
+  // network `arch` ("" = default_arch(task)): exactly what `symflow reproduce` trains for that
+  // task at that budget, and what `symflow train --budget` starts from (both pass the arch of
+  // their --set overrides, so `--set arch=mlp` gets the MLP's own steps and batch). Every task
+  // predicts the clean chunk (output = "clean"); arch "transformer" adds transformer_recipe,
+  // arch "mlp" on "pusht" the Push-T recipe (pusht_recipe). Throws on another budget or arch.
+  static TrainConfig preset(const std::string& budget, const std::string& task = "",
+                            const std::string& arch = "");
   // Throws std::invalid_argument naming the field that is out of range.
   void validate() const;
 };
@@ -119,6 +122,18 @@ struct TrainConfig {
 // The Push-T recipe's fields on top of a budget's preset (docs/pusht.md): a 4 x 512 MLP, batch
 // 256, 20000 (quick) or 60000 (paper) steps, equivnet as the equivariant MLP; empty for smoke.
 nlohmann::json pusht_recipe(const std::string& budget);
+
+// The network of a task's preset: "transformer" (the paper's networks) for every task but
+// "pusht", whose measured recipe is an MLP, and "mlp" for no task (the struct's defaults: the
+// unit tests and benchmarks).
+std::string default_arch(const std::string& task);
+// The transformer fields of a budget's preset: the plain transformer for baseline, symaug and
+// equivreg, the etransformer of the same width and depth for equivnet; smoke tf_width 16 x 1
+// layer, quick 32 x 2 layers (2 heads, batch 64, 4000 steps, lr 2e-3), paper 64 x 2 (4 heads,
+// the struct's 6000 steps of 256).
+nlohmann::json transformer_recipe(const std::string& budget);
+// The "arch" of a set of --set overrides, or "" when they name none (or not as a string).
+std::string arch_of(const nlohmann::json& overrides);
 
 nlohmann::json to_json(const TrainConfig& c);
 // Reads every field present in j (missing fields keep the defaults of `base`); throws

@@ -57,6 +57,20 @@ void check_dims(const PolicyModel& model, const sims::Env& prototype, const char
 // A NaN in a twin's observation or action counts as this deviation (JSON has no infinity).
 constexpr double kNaNDeviation = std::numeric_limits<double>::max();
 
+// max_k |b_k - (g a)_k|, or kNaNDeviation when an entry of either is NaN (std::max would drop
+// it: max(d, NaN) is d). `scratch` holds g a.
+double mirror_deviation(const eq::SignedPerm& g, const std::vector<double>& a,
+                        const std::vector<double>& b, std::vector<double>& scratch) {
+  g.apply(a.data(), scratch.data());
+  double d = 0;
+  for (int k = 0; k < g.size(); ++k) {
+    const double e = std::abs(b[k] - scratch[k]);
+    if (std::isnan(e)) return kNaNDeviation;
+    d = std::max(d, e);
+  }
+  return d;
+}
+
 // One episode of one policy on one environment, a control step at a time.
 struct Rollout {
   Rollout(sims::Env* e, Policy* p) : env(e), policy(p) {}
@@ -208,17 +222,10 @@ TwinEvalResult evaluate_twins(std::shared_ptr<const PolicyModel> model, const si
                    if (!a.done) a.observe_and_act();
                    if (!b.done) b.observe_and_act();
                    if (both) {
-                     g_obs.apply(a.obs.data(), mirrored.data());
-                     double d = 0;
-                     for (int k = 0; k < g_obs.size(); ++k)
-                       d = std::max(d, std::abs(b.obs[k] - mirrored[k]));
-                     if (!(d <= o.tolerance) && diverged < 0) diverged = a.t;
-                     obs_dev = std::max(obs_dev, std::isnan(d) ? kNaNDeviation : d);
-                     g_act.apply(a.act.data(), mirrored.data());
-                     double da = 0;
-                     for (int k = 0; k < g_act.size(); ++k)
-                       da = std::max(da, std::abs(b.act[k] - mirrored[k]));
-                     act_dev = std::max(act_dev, std::isnan(da) ? kNaNDeviation : da);
+                     const double d = mirror_deviation(g_obs, a.obs, b.obs, mirrored);
+                     if (d > o.tolerance && diverged < 0) diverged = a.t;
+                     obs_dev = std::max(obs_dev, d);
+                     act_dev = std::max(act_dev, mirror_deviation(g_act, a.act, b.act, mirrored));
                    }
                    if (!a.done) a.step();
                    if (!b.done) b.step();

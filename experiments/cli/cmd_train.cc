@@ -43,14 +43,15 @@ symflow::cli::Register reg("train", [](CLI::App& app) {
     // The preset `symflow reproduce` trains for this data's task at this budget (the file is
     // read once, here, and handed to train()).
     const fm::DemoDataset demos = fm::load_dataset(args->data);
-    fm::TrainConfig c = fm::TrainConfig::preset(args->budget, demos.task);
+    const nlohmann::json overrides = symflow::cli::parse_overrides(args->overrides);
+    fm::TrainConfig c = fm::TrainConfig::preset(args->budget, demos.task, fm::arch_of(overrides));
     c.method = fm::parse_method(args->method);
     // Under mpirun: each batch is shared over the ranks, each rank on its share of the cores
     // (--set threads=N overrides).
     symflow::dist::Comm& w = symflow::cli::world();
     c.threads = symflow::cli::default_threads(c.threads);
     if (args->seed_set) c.seed = args->seed;
-    c = fm::train_config_from_json(symflow::cli::parse_overrides(args->overrides), c);
+    c = fm::train_config_from_json(overrides, c);
     c.validate();
     fm::TrainOptions opt;
     opt.comm = &w;
