@@ -140,7 +140,10 @@ template <class T>
 Var<T> gather_cols(Var<T> x, std::span<const int32_t> perm, std::span<const int8_t> sign);
 
 // ---- Normalisation and attention ------------------------------------------------------------
-// Over the last axis, max-subtracted.
+// Over the last axis, max-subtracted. A row whose entries are all -inf has no softmax (0 / 0)
+// and gives NaN under every compiler (GCC's OpenMP max reduction finds -inf and -inf - -inf is
+// NaN; Clang's starts its lanes at lowest() and the sum of exp is 0); masked rows belong to
+// attention, whose kernels give a row with nothing to attend to zeros instead.
 template <class T>
 Var<T> softmax(Var<T> x);
 template <class T>

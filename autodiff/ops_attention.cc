@@ -591,6 +591,38 @@ bool c2_fixed_kernels(int64_t D, int64_t Tn) {
   return (D == 16 || D == 32 || D == 64) && Tn <= kMaxTransposedKeys;
 }
 
+// The (batch, head) loop shared by c2_attention's forward and backward: qkv (B, Tn, 6 m) and the
+// output (B, Tn, 2 m) in the Fourier layout, H heads of p = m / H columns of each block (head
+// size D = 2 p).
+struct C2Heads {
+  int64_t B, Tn, m, H;
+  int64_t p() const { return m / H; }
+  int64_t D() const { return 2 * p(); }
+  // q, k, v of a head: two runs of p columns 3 m apart in rows of 6 m; its output two runs m
+  // apart in rows of 2 m.
+  HeadLayout layout() const { return {6 * m, 6 * m, 2 * m, 3 * m, 3 * m, m}; }
+  // Per-thread buffers of `per` entries for the generic kernels (null for the fixed ones).
+  template <class T>
+  T* buffers(Tape<T>& t, int64_t per) const {
+    return c2_fixed_kernels(D(), Tn) ? nullptr : t.scratch(per * omp_get_max_threads());
+  }
+  // f(d_tag, bh, offset of the head in qkv, offset in the output, this thread's buffer) for
+  // every (batch, head), over the threads when the work is large enough; d_tag is
+  // dispatch_head_dims's head size (0 for the generic kernels).
+  template <class T, class F>
+  void run(T* buf, int64_t per, F&& f) const {
+    const int64_t work = B * H * Tn * Tn * 2 * D();
+    dispatch_head_dims(D(), D(), [&](auto d_tag, auto) {
+#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
+      for (int64_t bh = 0; bh < B * H; ++bh) {
+        const int64_t b = bh / H, h = bh % H;
+        f(d_tag, bh, b * Tn * 6 * m + h * p(), b * Tn * 2 * m + h * p(),
+          buf ? buf + per * omp_get_thread_num() : nullptr);
+      }
+    });
+  }
+};
+
 }  // namespace
 
 template <class T>
@@ -604,11 +636,12 @@ Var<T> c2_attention(Var<T> qkv, int heads) {
   if (heads <= 0 || m % heads != 0)
     fail(who, "heads = " + std::to_string(heads) + " must divide the block width m = " +
                   std::to_string(m) + " of qkv " + s.str());
-  const int64_t H = heads, p = m / H, D = 2 * p;
+  const C2Heads heads_of{B, Tn, m, heads};
+  const int64_t H = heads, p = heads_of.p(), D = heads_of.D();
   Var<T> y = t.record(Op::kC2Attention, Shape{B, Tn, 2 * m}, {qkv}, who);
   T* P = t.scratch(B * H * Tn * Tn);
   const int64_t per = 4 * Tn * D;  // the generic kernels' buffers: q, k, v, o of one head
-  T* buf = c2_fixed_kernels(D, Tn) ? nullptr : t.scratch(per * omp_get_max_threads());
+  T* buf = heads_of.buffers(t, per);
   Node<T>& n = t.node(y.id);
   n.heads = static_cast<int32_t>(H);
   n.head_dim = D;
@@ -618,32 +651,25 @@ Var<T> c2_attention(Var<T> qkv, int heads) {
   const T* X = qkv.value();
   T* O = n.out;
   const T sc = static_cast<T>(n.scalar);
-  const HeadLayout L{6 * m, 6 * m, 2 * m, 3 * m, 3 * m, m};
-  const int64_t work = B * H * Tn * Tn * 2 * D;
-  dispatch_head_dims(D, D, [&](auto d_tag, auto) {
+  const HeadLayout L = heads_of.layout();
+  heads_of.run(buf, per, [&](auto d_tag, int64_t bh, int64_t ox, int64_t oo, T* w) {
     constexpr int DK = decltype(d_tag)::value;
-#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-    for (int64_t bh = 0; bh < B * H; ++bh) {
-      const int64_t b = bh / H, h = bh % H;
-      const T* xb = X + b * Tn * 6 * m + h * p;
-      T* ob = O + b * Tn * 2 * m + h * p;
-      T* Pb = P + bh * Tn * Tn;
-      if constexpr (DK > 0) {
-        if (Tn <= kMaxTransposedKeys) {
-          attention_forward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, ob, Pb, nullptr,
-                                                        nullptr, Tn, Tn, L, sc);
-          continue;
-        }
+    const T* xb = X + ox;
+    T* ob = O + oo;
+    T* Pb = P + bh * Tn * Tn;
+    if constexpr (DK > 0) {
+      if (Tn <= kMaxTransposedKeys) {
+        attention_forward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, ob, Pb, nullptr,
+                                                      nullptr, Tn, Tn, L, sc);
+        return;
       }
-      T* w = buf + per * omp_get_thread_num();
-      T *qc = w, *kc = w + Tn * D, *vc = w + 2 * Tn * D, *oc = w + 3 * Tn * D;
-      pack_head(xb, Tn, 6 * m, 3 * m, p, qc);
-      pack_head(xb + m, Tn, 6 * m, 3 * m, p, kc);
-      pack_head(xb + 2 * m, Tn, 6 * m, 3 * m, p, vc);
-      attention_forward_bh<T, DK, DK>(qc, kc, vc, oc, Pb, nullptr, nullptr, Tn, Tn, D, D, D, D,
-                                      sc);
-      unpack_head<false>(oc, Tn, 2 * m, m, p, ob);
     }
+    T *qc = w, *kc = w + Tn * D, *vc = w + 2 * Tn * D, *oc = w + 3 * Tn * D;
+    pack_head(xb, Tn, 6 * m, 3 * m, p, qc);
+    pack_head(xb + m, Tn, 6 * m, 3 * m, p, kc);
+    pack_head(xb + 2 * m, Tn, 6 * m, 3 * m, p, vc);
+    attention_forward_bh<T, DK, DK>(qc, kc, vc, oc, Pb, nullptr, nullptr, Tn, Tn, D, D, D, D, sc);
+    unpack_head<false>(oc, Tn, 2 * m, m, p, ob);
   });
   return y;
 }
@@ -658,61 +684,53 @@ void detail::bw_c2_attention(Tape<T>& t, const Node<T>& n) {
   T* dX = detail::grad_gemm_of(t, n, 0, &beta);
   if (!dX) return;
   const bool zero = beta == T(0);
-  const int64_t B = nx.shape[0], Tn = nx.shape[1], m = n.cols, H = n.heads, D = n.head_dim;
-  const int64_t p = D / 2;
+  const C2Heads heads_of{nx.shape[0], nx.shape[1], n.cols, n.heads};
+  const int64_t Tn = heads_of.Tn, m = heads_of.m, p = heads_of.p(), D = heads_of.D();
   const T* X = nx.value;
   const T* P = n.aux;
   const T* dO = n.grad;
   const T sc = static_cast<T>(n.scalar);
-  const HeadLayout L{6 * m, 6 * m, 2 * m, 3 * m, 3 * m, m};
+  const HeadLayout L = heads_of.layout();
   // The generic kernels' buffers: q, k, v, dO, dq, dk, dv of one head and a row of dS.
   const int64_t per = 7 * Tn * D + Tn;
-  T* buf = c2_fixed_kernels(D, Tn) ? nullptr : t.scratch(per * omp_get_max_threads());
-  const int64_t work = B * H * Tn * Tn * 2 * D;
-  dispatch_head_dims(D, D, [&](auto d_tag, auto) {
+  T* buf = heads_of.buffers(t, per);
+  heads_of.run(buf, per, [&](auto d_tag, int64_t bh, int64_t ox, int64_t oo, T* w) {
     constexpr int DK = decltype(d_tag)::value;
-#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-    for (int64_t bh = 0; bh < B * H; ++bh) {
-      const int64_t b = bh / H, h = bh % H;
-      const int64_t ox = b * Tn * 6 * m + h * p, oo = b * Tn * 2 * m + h * p;
-      const T* xb = X + ox;
-      T* dxb = dX + ox;
-      const T* Pb = P + bh * Tn * Tn;
-      if (zero) {  // p = DK / 2 entries at 6 places of each row (a loop of fixed size)
-        for (int64_t r = 0; r < Tn; ++r)
-          for (int64_t c = 0; c < 6; ++c) {
-            T* z = dxb + r * 6 * m + c * m;
-            if constexpr (DK > 0) {
+    const T* xb = X + ox;
+    T* dxb = dX + ox;
+    const T* Pb = P + bh * Tn * Tn;
+    if (zero) {  // p = DK / 2 entries at 6 places of each row (a loop of fixed size)
+      for (int64_t r = 0; r < Tn; ++r)
+        for (int64_t c = 0; c < 6; ++c) {
+          T* z = dxb + r * 6 * m + c * m;
+          if constexpr (DK > 0) {
 #pragma omp simd
-              for (int d = 0; d < DK / 2; ++d) z[d] = T(0);
-            } else {
-              for (int64_t d = 0; d < p; ++d) z[d] = T(0);
-            }
+            for (int d = 0; d < DK / 2; ++d) z[d] = T(0);
+          } else {
+            for (int64_t d = 0; d < p; ++d) z[d] = T(0);
           }
-      }
-      if constexpr (DK > 0) {
-        if (Tn <= kMaxTransposedKeys) {
-          attention_backward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, Pb, dO + oo,
-                                                         dxb, dxb + m, dxb + 2 * m, Tn, Tn, L,
-                                                         sc);
-          continue;
         }
-      }
-      T* w = buf + per * omp_get_thread_num();
-      const int64_t e = Tn * D;
-      T *qc = w, *kc = w + e, *vc = w + 2 * e, *doc = w + 3 * e;
-      T *dqc = w + 4 * e, *dkc = w + 5 * e, *dvc = w + 6 * e, *ds = w + 7 * e;
-      pack_head(xb, Tn, 6 * m, 3 * m, p, qc);
-      pack_head(xb + m, Tn, 6 * m, 3 * m, p, kc);
-      pack_head(xb + 2 * m, Tn, 6 * m, 3 * m, p, vc);
-      pack_head(dO + oo, Tn, 2 * m, m, p, doc);
-      std::fill(dqc, dqc + 3 * e, T(0));
-      attention_backward_bh<T, DK, DK>(qc, kc, vc, Pb, doc, dqc, dkc, dvc, ds, Tn, Tn, D, D, D, D,
-                                       sc);
-      unpack_head<true>(dqc, Tn, 6 * m, 3 * m, p, dxb);
-      unpack_head<true>(dkc, Tn, 6 * m, 3 * m, p, dxb + m);
-      unpack_head<true>(dvc, Tn, 6 * m, 3 * m, p, dxb + 2 * m);
     }
+    if constexpr (DK > 0) {
+      if (Tn <= kMaxTransposedKeys) {
+        attention_backward_bh_transposed<T, DK, DK, 2>(xb, xb + m, xb + 2 * m, Pb, dO + oo, dxb,
+                                                       dxb + m, dxb + 2 * m, Tn, Tn, L, sc);
+        return;
+      }
+    }
+    const int64_t e = Tn * D;
+    T *qc = w, *kc = w + e, *vc = w + 2 * e, *doc = w + 3 * e;
+    T *dqc = w + 4 * e, *dkc = w + 5 * e, *dvc = w + 6 * e, *ds = w + 7 * e;
+    pack_head(xb, Tn, 6 * m, 3 * m, p, qc);
+    pack_head(xb + m, Tn, 6 * m, 3 * m, p, kc);
+    pack_head(xb + 2 * m, Tn, 6 * m, 3 * m, p, vc);
+    pack_head(dO + oo, Tn, 2 * m, m, p, doc);
+    std::fill(dqc, dqc + 3 * e, T(0));
+    attention_backward_bh<T, DK, DK>(qc, kc, vc, Pb, doc, dqc, dkc, dvc, ds, Tn, Tn, D, D, D, D,
+                                     sc);
+    unpack_head<true>(dqc, Tn, 6 * m, 3 * m, p, dxb);
+    unpack_head<true>(dkc, Tn, 6 * m, 3 * m, p, dxb + m);
+    unpack_head<true>(dvc, Tn, 6 * m, 3 * m, p, dxb + 2 * m);
   });
 }
 

@@ -1,10 +1,13 @@
 // TrainConfig: every hyper-parameter of a flow-matching policy run, with budget presets, and its
 // JSON form (written to <run>/config.json and read back by Policy::load and resume).
 //
-// Budgets (numbers measured on 2 cores are in docs/flowmatch.md):
-//   smoke  - proves the pipeline: a tiny MLP, 200 steps (seconds)
-//   quick  - the qualitative picture: 10000 steps of batch 128, MLP 3 x 128 (under a minute)
-//   paper  - the protocol: 6000 steps of batch 256, MLP 3 x 256 (a few minutes on 2 cores)
+// Budgets (preset(); numbers measured on 2 cores are in docs/flowmatch.md), for a task's
+// default network, the transformer pair, and for the MLP (arch "mlp", no task, Push-T's recipe):
+//   smoke  - proves the pipeline: 200 steps, a transformer 16 x 1 layer / MLP 2 x 64 (seconds)
+//   quick  - the qualitative picture: 4000 steps of 64, transformer 32 x 2 layers (about 15 s);
+//            MLP 3 x 128, 10000 steps of 128
+//   paper  - the protocol: 6000 steps of 256, transformer 64 x 2 layers (a few minutes on 2
+//            cores); MLP 3 x 256
 #pragma once
 
 #include <cstdint>

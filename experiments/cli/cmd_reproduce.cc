@@ -88,7 +88,7 @@ Register reg("reproduce", [](CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--set", args->overrides,
                   "Override a TrainConfig field of every cell, on top of the budget's preset (and "
-                  "Push-T's recipe), e.g. --set arch=transformer --set equivnet_arch=etransformer "
+                  "Push-T's recipe), e.g. --set arch=mlp --set equivnet_arch=emlp "
                   "(repeatable; recorded in config.json and every cell)");
   cmd->add_option("--threads", args->threads,
                   "OpenMP threads per process for training and evaluation (default: the preset's "

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -34,6 +35,24 @@ TEST(Tape, LinearMseForwardMatchesHandComputation) {
   EXPECT_NEAR(b.grad[0], 1.9, 1e-12);
   EXPECT_NEAR(b.grad[1], 2.7, 1e-12);
   EXPECT_NEAR(W.grad[5], 2.7 * 3, 1e-12);
+}
+
+// ops.h's contract for softmax: a row of -inf has no softmax and gives NaN (whatever start the
+// compiler's OpenMP max reduction takes); a row with one finite entry among -inf gives a one-hot
+// row. Both widths: a row shorter and longer than a vector.
+TEST(Tape, SoftmaxOfAnAllMinusInfinityRowIsNaN) {
+  for (int D : {3, 37}) {
+    SCOPED_TRACE(D);
+    const float inf = std::numeric_limits<float>::infinity();
+    std::vector<float> x(2 * size_t(D), -inf);
+    x[size_t(D) + 1] = 0.5f;  // row 1: one finite entry
+    Tape<float> t;
+    Var<float> y = softmax(t.input(x.data(), {2, D}));
+    for (int j = 0; j < D; ++j) {
+      EXPECT_TRUE(std::isnan(y.value()[j])) << j;
+      EXPECT_EQ(y.value()[D + j], j == 1 ? 1.0f : 0.0f) << j;
+    }
+  }
 }
 
 TEST(Tape, ParamGradientsAccumulateAcrossBackwardCalls) {

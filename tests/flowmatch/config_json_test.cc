@@ -76,6 +76,51 @@ TEST(ConfigJson, EveryPresetReadsBackUnchanged) {
   }
 }
 
+// The networks of the presets (docs/flowmatch.md "The default networks"): every task but Push-T
+// trains the transformer pair, Push-T its MLP recipe, no task the struct's MLP; an "arch" picks
+// that network's own preset (the MLP's 10000 steps at quick, not the transformer's 4000).
+TEST(ConfigPreset, TasksGetThePaperNetworksAndArchSelectsItsOwnPreset) {
+  for (const char* budget : {"smoke", "quick", "paper"}) {
+    for (const char* task : {"box_lift", "cabinet_open", "reach", "can_in_bowl", "toy_reach"}) {
+      const fm::TrainConfig c = fm::TrainConfig::preset(budget, task);
+      EXPECT_EQ(c.arch, "transformer") << budget << " " << task;
+      EXPECT_EQ(c.equivnet_arch, "etransformer") << budget << " " << task;
+      EXPECT_EQ(c.output, "clean");
+      fm::TrainConfig eq = c;
+      eq.method = fm::Method::kEquivNet;
+      EXPECT_NO_THROW(eq.validate()) << budget << " " << task;
+      const fm::TrainConfig m = fm::TrainConfig::preset(budget, task, "mlp");
+      EXPECT_EQ(m.arch, "mlp");
+      EXPECT_EQ(m.equivnet_arch, "average");
+      EXPECT_EQ(m.steps, fm::TrainConfig::preset(budget).steps);
+      EXPECT_EQ(m.batch_size, fm::TrainConfig::preset(budget).batch_size);
+    }
+    const fm::TrainConfig p = fm::TrainConfig::preset(budget, "pusht");
+    EXPECT_EQ(p.arch, "mlp") << budget;
+    EXPECT_EQ(fm::TrainConfig::preset(budget).arch, "mlp") << budget;
+    EXPECT_EQ(fm::TrainConfig::preset(budget, "pusht", "transformer").arch, "transformer");
+  }
+  const fm::TrainConfig q = fm::TrainConfig::preset("quick", "box_lift");
+  EXPECT_EQ(q.tf_width, 32);
+  EXPECT_EQ(q.tf_layers, 2);
+  EXPECT_EQ(q.steps, 4000);
+  EXPECT_EQ(q.batch_size, 64);
+  const fm::TrainConfig pp = fm::TrainConfig::preset("paper", "box_lift");
+  EXPECT_EQ(pp.tf_width, 64);
+  EXPECT_EQ(pp.steps, 6000);
+  EXPECT_EQ(pp.batch_size, 256);
+  EXPECT_EQ(fm::TrainConfig::preset("quick", "pusht").width, 512);
+  try {
+    fm::TrainConfig::preset("quick", "box_lift", "cnn");
+    ADD_FAILURE() << "an unknown arch was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'cnn'"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(fm::arch_of(json{{"arch", "mlp"}, {"steps", 5}}), "mlp");
+  EXPECT_EQ(fm::arch_of(json{{"steps", 5}}), "");
+  EXPECT_EQ(fm::arch_of(json{{"arch", 3}}), "");  // left to train_config_from_json's error
+}
+
 // A run folder's config.json for a small MLP policy (3 observations, 2 actions).
 json run_config() {
   fm::TrainConfig c = fm::TrainConfig::preset("smoke");

@@ -4,7 +4,7 @@
 // Before the split, Policy::sample const_cast the shared field and every forward() wrote member
 // scratch (the clean output's 1/max(1 - k, 0.05) factors, ELinear's per-irrep outputs), so two
 // evaluation threads could scale one's velocity by the other's factors. These tests run the
-// four buildable fields with the clean output at 1 and at 2 threads and require identical
+// buildable fields (tests/support/fields.h) with the clean output at 1 and at 2 threads and require identical
 // episodes; they are labelled `threads` so that the ThreadSanitizer build runs them too.
 #include <gtest/gtest.h>
 
@@ -21,40 +21,21 @@
 #include "flowmatch/policy.h"
 #include "flowmatch/toy_env.h"
 #include "flowmatch/trainer.h"
+#include "tests/support/fields.h"
 
 namespace fm = symflow::fm;
 
 namespace {
 
-struct Field {
-  const char* name;
-  const char* arch;
-  fm::Method method;
-  const char* equivnet_arch;
-};
-
-// The four fields a config can build (the C2 average is the MLP or transformer run twice).
-const Field kFields[] = {
-    {"mlp", "mlp", fm::Method::kBaseline, "average"},
-    {"emlp", "mlp", fm::Method::kEquivNet, "emlp"},
-    {"transformer", "transformer", fm::Method::kBaseline, "average"},
-    {"etransformer", "transformer", fm::Method::kEquivNet, "etransformer"},
-};
+using symflow::test::Field;
+using symflow::test::kFields;
 
 fm::TrainConfig config_of(const Field& f) {
-  fm::TrainConfig c = fm::TrainConfig::preset("smoke");
-  c.arch = f.arch;
-  c.method = f.method;
-  c.equivnet_arch = f.equivnet_arch;
-  c.output = "clean";  // the parametrisation whose per-call factors raced
+  fm::TrainConfig c = symflow::test::small_config(f);  // the clean output, whose factors raced
   c.pred_horizon = 8;
   c.action_horizon = 4;
   c.width = 64;
   c.depth = 2;
-  c.tf_width = 16;
-  c.heads = 2;
-  c.tf_layers = 1;
-  c.time_dim = 8;
   c.steps = 120;
   c.batch_size = 64;
   c.lr = 3e-3;

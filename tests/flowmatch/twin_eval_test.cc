@@ -14,59 +14,26 @@
 #include "flowmatch/evaluate.h"
 #include "flowmatch/policy.h"
 #include "flowmatch/toy_env.h"
+#include "tests/support/fields.h"
 
 namespace fm = symflow::fm;
 namespace sims = symflow::sims;
 
 namespace {
 
-struct Field {
-  const char* name;
-  const char* arch;
-  fm::Method method;
-  const char* equivnet_arch;
-  bool equivariant;
-};
-
-const Field kFields[] = {
-    {"mlp", "mlp", fm::Method::kBaseline, "average", false},
-    {"emlp", "mlp", fm::Method::kEquivNet, "emlp", true},
-    {"mlp average", "mlp", fm::Method::kEquivNet, "average", true},
-    {"transformer", "transformer", fm::Method::kBaseline, "average", false},
-    {"etransformer", "transformer", fm::Method::kEquivNet, "etransformer", true},
-};
+using symflow::test::Field;
+using symflow::test::kFields;
 
 std::shared_ptr<const fm::PolicyModel> untrained(const Field& f) {
-  fm::ToyReachEnv env;
-  auto m = std::make_shared<fm::PolicyModel>();
-  fm::TrainConfig& c = m->config;
-  c = fm::TrainConfig::preset("smoke");
-  c.arch = f.arch;
-  c.method = f.method;
-  c.equivnet_arch = f.equivnet_arch;
-  c.output = "clean";
+  fm::TrainConfig c = symflow::test::small_config(f);
   c.obs_horizon = 2;
   c.pred_horizon = 4;
   c.action_horizon = 2;
   c.width = 32;
   c.depth = 2;
-  c.tf_width = 16;
-  c.heads = 2;
-  c.tf_layers = 1;
-  c.time_dim = 8;
   c.integration_steps = 4;
   c.seed = 11;
-  c.validate();
-  m->task = env.task();
-  m->variant = env.variant();
-  m->obs_names = env.obs_names();
-  m->act_names = env.act_names();
-  m->obs_reflection = env.obs_reflection();
-  m->act_reflection = env.act_reflection();
-  m->obs_norm = fm::Normalizer::identity(env.obs_dim());
-  m->act_norm = fm::Normalizer::identity(env.act_dim());
-  m->build_field();
-  return m;
+  return symflow::test::untrained_toy_model(c);
 }
 
 }  // namespace
