@@ -4,6 +4,8 @@ JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 BUDGET ?= quick
 OUT ?= results/table1-$(BUDGET)
+# Extra arguments of `make demo`, e.g. ARGS="--set arch=mlp" for the MLP version.
+ARGS ?=
 
 .PHONY: deps configure build test demo bench clean format
 
@@ -22,7 +24,7 @@ test: build
 	cd $(BUILD) && OMP_WAIT_POLICY=$${OMP_WAIT_POLICY:-passive} ctest --output-on-failure -j $(JOBS) --timeout 900
 
 demo: build
-	$(BUILD)/experiments/symflow reproduce table1 --budget $(BUDGET) --out $(OUT)
+	$(BUILD)/experiments/symflow reproduce table1 --budget $(BUDGET) --out $(OUT) $(ARGS)
 
 bench: build
 	$(BUILD)/bench/bench_fm_workloads --threads 2

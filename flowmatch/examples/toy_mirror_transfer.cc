@@ -56,7 +56,9 @@ int main(int argc, char** argv) {
     // 2. Train each method with the same budget.
     std::printf("\n| method | e | g_r | total |\n| --- | --- | --- | --- |\n");
     for (const std::string& m : methods) {
-      fm::TrainConfig tc = fm::TrainConfig::preset(smoke ? "smoke" : "quick");
+      // What `symflow train --budget` and `symflow reproduce` train for this task: the
+      // transformer pair (flowmatch.md, "The default networks").
+      fm::TrainConfig tc = fm::TrainConfig::preset(smoke ? "smoke" : "quick", env.task());
       tc.method = fm::parse_method(m);
       tc.pred_horizon = 8;  // the toy episodes are short
       tc.action_horizon = 4;
