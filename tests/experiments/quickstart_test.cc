@@ -2,8 +2,9 @@
 // e, train symaug with `--budget quick` and nothing else, evaluate in g_r. The preset a user gets
 // from `symflow train --budget` is the one `symflow reproduce` trains (TrainConfig::preset(budget,
 // task): the clean-chunk output); before, it was the velocity output, and this policy succeeded in
-// 0 of 50 g_r episodes (final loss 0.78). The bar: at least half of 20 g_r episodes (the quick
-// Table I's symaug reaches 0.75 in g_r on these tasks).
+// 0 of 50 g_r episodes (final loss 0.78). The bar: at least half of 20 g_r episodes. On the
+// quick transformer (the preset since b82b246) this policy gets 11/20; the quick Table I's symaug
+// reaches 0.43 in g_r on box_lift from 50 demonstrations, the MLP preset (--set arch=mlp) 0.62.
 #include <gtest/gtest.h>
 
 #include <cstdio>

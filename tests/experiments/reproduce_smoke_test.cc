@@ -267,26 +267,26 @@ TEST_F(ReproduceSmoke, TrainOverridesReachEveryCell) {
   b.methods = {"baseline", "equivnet"};
   b.eval_episodes = 1;
   b.render_episodes = 0;
-  b.train_overrides = {{"arch", "transformer"}, {"equivnet_arch", "etransformer"},
-                       {"tf_width", 16},        {"heads", 2},
-                       {"tf_layers", 1},        {"steps", 20}};
+  // Every value differs from the smoke preset's (transformer pair, 200 steps): the MLP's own
+  // preset, the equivariant MLP, another width.
+  b.train_overrides = {{"arch", "mlp"}, {"equivnet_arch", "emlp"}, {"width", 24}, {"steps", 20}};
   exp::run_can_in_bowl(root() / "can", b);
   const auto config = nlohmann::json::parse(slurp((root() / "can" / "config.json").string()));
   EXPECT_EQ(config.at("budget").at("train_overrides"), b.train_overrides);
-  EXPECT_EQ(config.at("train").at("arch"), "transformer");
+  EXPECT_EQ(config.at("train").at("arch"), "mlp");
   for (const char* m : {"baseline", "equivnet"}) {
     const auto run = nlohmann::json::parse(slurp(
         (root() / "can" / "runs" / "can_in_bowl-default-e-3" / m / "seed0" / "config.json")
             .string()));
     const auto& t = run.at("train");
-    EXPECT_EQ(t.at("arch"), "transformer") << m;
-    EXPECT_EQ(t.at("equivnet_arch"), "etransformer") << m;
-    EXPECT_EQ(t.at("tf_width"), 16) << m;
+    EXPECT_EQ(t.at("arch"), "mlp") << m;
+    EXPECT_EQ(t.at("equivnet_arch"), "emlp") << m;
+    EXPECT_EQ(t.at("width"), 24) << m;
     EXPECT_EQ(t.at("steps"), 20) << m;
     EXPECT_EQ(t.at("method"), m);
   }
   exp::Budget other = b;
-  other.train_overrides["tf_width"] = 32;
+  other.train_overrides["width"] = 32;
   EXPECT_THROW(
       {
         try {
