@@ -73,8 +73,8 @@ nlohmann::json transformer_recipe(const std::string& budget) {
     j.update({{"tf_width", 16}, {"tf_layers", 1}, {"heads", 2}});
   } else if (budget == "quick") {
     // A quarter of the paper's token width, a quarter of its batch: 3.4 ms a step on 2 cores
-    // against 22 ms for the paper's shape at batch 128, so that Table I (quick) stays within
-    // `make demo`'s 15 minutes. Measured on box_lift, 50 demos, seed 0, 20 twins (baseline, e /
+    // (a 600-step run; a whole training of Table I took 17-26 s) against 22 ms for the paper's
+    // shape at batch 128, so that Table I (quick) stays within `make demo`'s 15 minutes. Measured on box_lift, 50 demos, seed 0, 20 twins (baseline, e /
     // g_r): this shape at 4000 steps, lr 1e-3 8/20 / 5/20, lr 2e-3 12/20 / 9/20, lr 3e-3 10 / 8;
     // one layer of it at 3000 steps of batch 128 1/20 / 2/20; the paper's shape at 10000 steps of
     // batch 128 (346 s) 15/20 / 10/20; the quick MLP 13/20 / 12/20.

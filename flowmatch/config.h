@@ -4,7 +4,7 @@
 // Budgets (preset(); numbers measured on 2 cores are in docs/flowmatch.md), for a task's
 // default network, the transformer pair, and for the MLP (arch "mlp", no task, Push-T's recipe):
 //   smoke  - proves the pipeline: 200 steps, a transformer 16 x 1 layer / MLP 2 x 64 (seconds)
-//   quick  - the qualitative picture: 4000 steps of 64, transformer 32 x 2 layers (about 15 s);
+//   quick  - the qualitative picture: 4000 steps of 64, transformer 32 x 2 layers (17-26 s);
 //            MLP 3 x 128, 10000 steps of 128
 //   paper  - the protocol: 6000 steps of 256, transformer 64 x 2 layers (a few minutes on 2
 //            cores); MLP 3 x 256
