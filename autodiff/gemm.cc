@@ -1,18 +1,41 @@
 #include "autodiff/gemm.h"
 
+#include <omp.h>
 #include <oneapi/dnnl/dnnl.h>
 
 #include <algorithm>
+#include <atomic>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 
 namespace symflow::ad {
+
+namespace {
+std::atomic<std::vector<GemmShape>*> g_recorder{nullptr};
+std::mutex g_recorder_mutex;
+
+void record(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, int64_t lda,
+            int64_t ldb, int64_t ldc, bool accumulate) {
+  if (!g_recorder.load(std::memory_order_relaxed)) return;
+  const GemmShape s{trans_a, trans_b, M, N, K, lda, ldb, ldc, accumulate, omp_in_parallel() != 0};
+  std::lock_guard<std::mutex> lock(g_recorder_mutex);
+  // Read again under the lock: set_gemm_recorder(nullptr) may have run since.
+  if (std::vector<GemmShape>* rec = g_recorder.load(std::memory_order_relaxed)) rec->push_back(s);
+}
+}  // namespace
+
+void set_gemm_recorder(std::vector<GemmShape>* rec) {
+  std::lock_guard<std::mutex> lock(g_recorder_mutex);
+  g_recorder.store(rec, std::memory_order_release);
+}
 
 template <>
 void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                  const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
                  int64_t ldc) {
   if (M == 0 || N == 0) return;
+  record(trans_a, trans_b, M, N, K, lda, ldb, ldc, beta != 0.f);
   if (K == 0) {
     // dnnl rejects K = 0; C = beta C.
     for (int64_t i = 0; i < M; ++i)

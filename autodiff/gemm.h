@@ -9,11 +9,27 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 namespace symflow::ad {
 
 template <class T>
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, T alpha, const T* A,
           int64_t lda, const T* B, int64_t ldb, T beta, T* C, int64_t ldc);
+
+// The arguments of one gemm<float> call but its pointers and scalars: what a profiler needs to
+// replay the call on buffers of its own (bench/gemm_replay.h).
+struct GemmShape {
+  bool trans_a = false, trans_b = false;
+  int64_t M = 0, N = 0, K = 0, lda = 0, ldb = 0, ldc = 0;
+  bool accumulate = false;  // beta != 0
+  bool in_parallel = false;  // called from inside an OpenMP parallel region
+  double flops() const { return 2.0 * double(M) * double(N) * double(K); }
+};
+
+// Profiling only. While `rec` is set, every gemm<float> call (from any thread, under a lock)
+// appends its shape to *rec; nullptr stops it, and once that call returns nothing more is
+// appended. With no recorder a call pays one relaxed atomic load. The caller owns *rec.
+void set_gemm_recorder(std::vector<GemmShape>* rec);
 
 }  // namespace symflow::ad

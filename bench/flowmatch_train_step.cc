@@ -3,7 +3,7 @@
 // (d_obs = 32 with a swap-and-negate reflection, d_act = 20, H = 2, T_p = 16), for the MLP and
 // the transformer velocity fields.
 //   flowmatch_train_step [--steps N] [--rounds R] [--budget smoke|quick|paper] [--threads T]
-//                        [--only TEXT] [--alone]
+//                        [--only TEXT] [--alone] [--gemm]
 // Every variant's trainer is built and warmed up first; then R rounds each time N steps of every
 // variant in turn, so a drift of the machine's speed hits all of them alike. Printed per variant:
 // the median over rounds of its ms per step (wall and CPU, all threads) and the median over
@@ -11,6 +11,10 @@
 // transformer baseline for the transformer ones (and, for those, to the MLP baseline too).
 // --alone: only the --only variants, without their baselines (for profiling one variant; the
 // ratio columns are then not meaningful).
+// --gemm: then the GEMM floor of each variant (bench/gemm_replay.h): one step's float GEMMs
+// recorded, their GFLOP, and the same calls replayed alone, on distinct buffers and on shared
+// ones, against the step's own median time; and the machine's GEMM rate on one large square
+// product, for scale.
 #include <omp.h>
 #include <time.h>
 
@@ -22,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/gemm_replay.h"
 #include "bench/synthetic_demos.h"
 #include "flowmatch/trainer.h"
 
@@ -42,12 +47,14 @@ int main(int argc, char** argv) {
   int steps = 30, threads = 2, rounds = 5;
   std::string budget = "paper";
   std::string only;  // run only the variants whose label contains this (and their baselines)
-  bool alone = false;
-  for (int i = 1; i < argc; ++i)
+  bool alone = false, gemm_floor = false;
+  for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--alone") alone = true;
+    if (std::string(argv[i]) == "--gemm") gemm_floor = true;
+  }
   for (int i = 1; i + 1 < argc; i += 2) {
     std::string a = argv[i];
-    if (a == "--alone") {
+    if (a == "--alone" || a == "--gemm") {
       --i;
       continue;
     }
@@ -153,6 +160,42 @@ int main(int argc, char** argv) {
     const size_t b = is_transformer(*chosen[k]) ? tf_base : mlp_base;
     std::printf("| %s | %.2f | %.2f | %.2f | %.2f | %.2f |\n", chosen[k]->label, median(ms[k]),
                 ratio(ms, k, b), ratio(ms, k, mlp_base), median(cpu[k]), ratio(cpu, k, b));
+  }
+  if (!gemm_floor) return 0;
+
+  // The machine's rate on a large square product, for scale.
+  {
+    const int64_t s = 1024;
+    std::vector<symflow::ad::GemmShape> sq(
+        1, symflow::ad::GemmShape{false, false, s, s, s, s, s, s, false, false});
+    symflow::bench::GemmReplay r(sq, true);
+    const double t = r.median_ms(9);
+    std::printf("\nsgemm %lld x %lld x %lld alone: %.2f ms, %.1f GFLOP/s\n", (long long)s,
+                (long long)s, (long long)s, t, sq[0].flops() / (t * 1e6));
+  }
+  std::printf(
+      "\nGEMM floor: one step's float GEMMs replayed alone, median of 9 passes\n"
+      "| method | GEMM calls (in parallel regions) | GFLOP/step | replay ms, distinct buffers "
+      "| replay ms, shared buffers | step ms | replay (distinct) / step | GFLOP/s in the replay "
+      "| GFLOP/s in the step |\n"
+      "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  for (size_t k = 0; k < n; ++k) {
+    const auto calls = symflow::bench::record_gemms([&] { trainers[k]->step(); });
+    const double gflop = symflow::bench::total_flops(calls) * 1e-9;
+    double dist_ms, shared_ms;
+    {
+      symflow::bench::GemmReplay r(calls, true);
+      dist_ms = r.median_ms(9);
+    }
+    {
+      symflow::bench::GemmReplay r(calls, false);
+      shared_ms = r.median_ms(9);
+    }
+    const double step_ms = median(ms[k]);
+    std::printf("| %s | %zu (%d) | %.3f | %.2f | %.2f | %.2f | %.2f | %.1f | %.1f |\n",
+                chosen[k]->label, calls.size(), symflow::bench::in_parallel(calls), gflop,
+                dist_ms, shared_ms, step_ms, dist_ms / step_ms, gflop / dist_ms * 1e3,
+                gflop / step_ms * 1e3);
   }
   return 0;
 }

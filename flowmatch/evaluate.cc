@@ -223,9 +223,12 @@ TwinEvalResult evaluate_twins(std::shared_ptr<const PolicyModel> model, const si
                    if (!b.done) b.observe_and_act();
                    if (both) {
                      const double d = mirror_deviation(g_obs, a.obs, b.obs, mirrored);
-                     if (d > o.tolerance && diverged < 0) diverged = a.t;
+                     const double da = mirror_deviation(g_act, a.act, b.act, mirrored);
+                     // A NaN in either twin diverges whatever the tolerance (even infinite).
+                     const bool nan = d == kNaNDeviation || da == kNaNDeviation;
+                     if ((d > o.tolerance || nan) && diverged < 0) diverged = a.t;
                      obs_dev = std::max(obs_dev, d);
-                     act_dev = std::max(act_dev, mirror_deviation(g_act, a.act, b.act, mirrored));
+                     act_dev = std::max(act_dev, da);
                    }
                    if (!a.done) a.step();
                    if (!b.done) b.step();

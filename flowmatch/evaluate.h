@@ -75,7 +75,8 @@ struct TwinAgreement {
   // Per episode, over the control steps both twins ran: the largest deviation of the g_r twin's
   // observation from the mirrored e observation, max_t max_i |obs_g_r(t)_i - (g obs_e(t))_i|,
   // and of its action, max_t max_i |a_g_r(t)_i - (g a_e(t))_i| (a NaN counts as the largest
-  // double); the first step whose observation deviation exceeded the tolerance (-1: none).
+  // double); the first step whose observation deviation exceeded the tolerance, or at which
+  // either twin's observation or action held a NaN whatever the tolerance (-1: none).
   std::vector<double> obs_deviation, act_deviation;
   std::vector<int> diverged_at;
   int outcomes_agree = 0;      // episodes whose twins both succeed or both fail

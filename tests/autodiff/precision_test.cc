@@ -216,5 +216,49 @@ TEST(Determinism, NonGemmKernelsAreIndependentOfTheThreadCount) {
   EXPECT_EQ(0, std::memcmp(one.data(), two.data(), sizeof(float) * one.size()));
 }
 
+// The recorder sees the three GEMMs of a linear layer's forward and backward with their shapes
+// (the bench's GEMM floor replays them), and nothing once it is unset.
+TEST(Gemm, RecorderSeesEveryFloatGemmOfALinearLayer) {
+  const int64_t B = 6, in = 5, out = 3;
+  Param<float> W("W", {out, in}), b("b", {out});
+  for (int64_t e = 0; e < W.value.numel(); ++e) W.value[e] = 0.1f * float(e % 7) - 0.3f;
+  std::vector<float> x(B * in, 0.5f);
+  std::vector<GemmShape> rec;
+  set_gemm_recorder(&rec);
+  {
+    Tape<float> t;
+    Var<float> vx = t.input(x.data(), {B, in}, /*requires_grad=*/true);
+    t.backward(sum(linear(vx, t.param(W), t.param(b))));
+  }
+  set_gemm_recorder(nullptr);
+  ASSERT_EQ(rec.size(), 3u);
+  double flops = 0;
+  for (const GemmShape& g : rec) {
+    flops += g.flops();
+    EXPECT_FALSE(g.in_parallel);
+  }
+  EXPECT_DOUBLE_EQ(flops, 3 * 2.0 * B * in * out);
+  // The forward, x W^T: (B, out) over in.
+  EXPECT_EQ(rec[0].M, B);
+  EXPECT_EQ(rec[0].N, out);
+  EXPECT_EQ(rec[0].K, in);
+  EXPECT_FALSE(rec[0].trans_a);
+  EXPECT_TRUE(rec[0].trans_b);
+  // The backward: the input gradient (B, in) over out and the weight gradient (out, in) over B,
+  // in either order.
+  bool dx = false, dw = false;
+  for (int k = 1; k < 3; ++k) {
+    dx = dx || (rec[k].M == B && rec[k].N == in && rec[k].K == out);
+    dw = dw || (rec[k].M == out && rec[k].N == in && rec[k].K == B);
+  }
+  EXPECT_TRUE(dx && dw);
+  // Unset: nothing more is recorded.
+  const float a[4] = {1, 2, 3, 4};
+  float c[4] = {};
+  gemm<float>(false, false, 2, 2, 2, 1.f, a, 2, a, 2, 0.f, c, 2);
+  EXPECT_EQ(rec.size(), 3u);
+  EXPECT_FLOAT_EQ(c[0], 7.f);
+}
+
 }  // namespace
 }  // namespace symflow::ad

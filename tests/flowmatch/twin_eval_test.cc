@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -67,6 +68,34 @@ TEST(TwinEval, EquivariantPoliciesRollOutMirrorImagesPlainOnesDoNot) {
       EXPECT_LT(tw.trajectories_agree, o.episodes);
       EXPECT_GE(*std::max_element(tw.diverged_at.begin(), tw.diverged_at.end()), 0);
     }
+  }
+}
+
+// A NaN in the twins' actions is a divergence even at an infinite tolerance (the deviation
+// stored for it is the largest double, which an infinite tolerance would otherwise admit).
+TEST(TwinEval, NaNTwinsDivergeAtAnyTolerance) {
+  fm::TrainConfig c = symflow::test::small_config(kFields[0]);
+  c.obs_horizon = 2;
+  c.pred_horizon = 4;
+  c.action_horizon = 2;
+  c.width = 32;
+  c.depth = 2;
+  c.integration_steps = 4;
+  c.seed = 11;
+  auto model = std::const_pointer_cast<fm::PolicyModel>(symflow::test::untrained_toy_model(c));
+  auto named = model->field->named_parameters();
+  ASSERT_FALSE(named.empty());
+  for (auto& [name, p] : named) p->value[0] = std::numeric_limits<float>::quiet_NaN();
+  fm::ToyReachEnv env;
+  fm::TwinEvalOptions o;
+  o.episodes = 3;
+  o.seed = 3;
+  o.tolerance = std::numeric_limits<double>::infinity();
+  const fm::TwinEvalResult r = fm::evaluate_twins(model, env, o);
+  EXPECT_EQ(r.twins.trajectories_agree, 0);
+  for (int i = 0; i < o.episodes; ++i) {
+    EXPECT_EQ(r.twins.diverged_at[i], 0) << "episode " << i;
+    EXPECT_EQ(r.twins.act_deviation[i], std::numeric_limits<double>::max()) << "episode " << i;
   }
 }
 
