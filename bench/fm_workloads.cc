@@ -20,7 +20,9 @@
 //
 // Usage: bench_fm_workloads [--threads 2] [--steps 100] [--warmup 10] [--only W1[,W3]]
 //                           [--norm layernorm|rmsnorm] [--no-infer] [--infer-iters 200]
-//                           [--clock wall|cpu]
+//                           [--clock wall|cpu] [--gemm]
+// --gemm adds a line per training workload: its GEMM floor (one step's GEMMs replayed alone,
+// bench/gemm_replay.h), "W2 fm_mlp_bimanual gemm_floor calls=... gemm_alone_ms=...".
 #include <omp.h>
 #include <sys/resource.h>
 #include <time.h>
@@ -37,6 +39,7 @@
 
 #include "autodiff/ops.h"
 #include "autodiff/tape.h"
+#include "bench/gemm_replay.h"
 #include "common/fast_normal.h"
 #include "nn/init.h"
 #include "nn/layers.h"
@@ -202,7 +205,7 @@ double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-void bench_train(const Workload& w, VelocityNet& model, int steps, int warmup) {
+void bench_train(const Workload& w, VelocityNet& model, int steps, int warmup, bool gemm_floor) {
   const int64_t B = w.batch, A = w.act_dim;
   nn::ParamList<float> params = model.parameters();
   nn::AdamW<float> opt(params, {.lr = 1e-4});
@@ -248,6 +251,18 @@ void bench_train(const Workload& w, VelocityNet& model, int steps, int warmup) {
       quartile(ts, 3) * 1e3, *std::min_element(ts.begin(), ts.end()) * 1e3,
       static_cast<long long>(B), flop / 1e9, static_cast<long long>(model.num_parameters()), loss,
       faults_per_step);
+  if (gemm_floor) {
+    // One step's GEMMs replayed alone (bench/gemm_replay.h): the step's time if nothing but its
+    // GEMMs ran, at the rate the library reaches on these shapes here.
+    const auto calls = symflow::bench::record_gemms([&] { step(); });
+    symflow::bench::GemmReplay replay(calls, /*distinct=*/true);
+    const double alone_ms = replay.median_ms(9);
+    const double gflop = symflow::bench::total_flops(calls) * 1e-9;
+    std::printf("%s %s gemm_floor calls=%zu gemm_gflop_per_step=%.4f gemm_alone_ms=%.3f "
+                "gemm_alone_gflops=%.1f gemm_alone_over_step=%.2f\n",
+                w.key.c_str(), w.name.c_str(), calls.size(), gflop, alone_ms,
+                gflop / alone_ms * 1e3, alone_ms / (med * 1e3));
+  }
   std::fflush(stdout);
 }
 
@@ -302,13 +317,15 @@ int main(int argc, char** argv) {
   CLI::App app{"symflow flow-matching training-step and inference benchmark (W1-W4)"};
   int threads = 2, steps = 100, warmup = 10, infer_iters = 200;
   std::string only = "W1,W2,W3,W4", norm_name = "layernorm", clock_name = "wall";
-  bool no_infer = false;
+  bool no_infer = false, gemm_floor = false;
   app.add_option("--threads", threads, "OpenMP threads (GEMM and element-wise kernels)");
   app.add_option("--steps", steps, "timed training steps per workload (>= 50)");
   app.add_option("--warmup", warmup, "untimed steps first");
   app.add_option("--only,--workloads", only, "comma-separated subset of W1,W2,W3,W4");
   app.add_option("--norm", norm_name, "W3's norm: layernorm (as the PyTorch anchor) or rmsnorm");
   app.add_flag("--no-infer", no_infer, "skip the batch-1 latency measurements");
+  app.add_flag("--gemm", gemm_floor,
+               "after each training workload, its GEMM floor: one step's GEMMs replayed alone");
   app.add_option("--clock", clock_name, "wall (default) or cpu (process CPU time)");
   app.add_option("--infer-iters", infer_iters, "velocity evaluations timed (samples: a quarter)");
   CLI11_PARSE(app, argc, argv);
@@ -334,7 +351,7 @@ int main(int argc, char** argv) {
       if (it == all.end()) throw std::invalid_argument("unknown workload '" + key + "'");
       nn::Rng rng(0);
       std::unique_ptr<VelocityNet> model = build(key, norm, rng);
-      bench_train(*it, *model, steps, warmup);
+      bench_train(*it, *model, steps, warmup, gemm_floor);
       if (!no_infer && (key == "W1" || key == "W3")) bench_infer(*it, *model, infer_iters);
     }
   } catch (const std::exception& e) {
