@@ -33,19 +33,34 @@ inline T* grad_gemm_of(Tape<T>& t, const Node<T>& n, int j, T* beta) {
 
 [[noreturn]] void fail(const std::string& who, const std::string& what);
 
-// db[j] += sum_r dz[r * ld + j] for j < cols (a bias gradient): blocks of 64 columns in
-// parallel, each summing its rows in order, so the result does not depend on the thread count.
+// db[j] += sum_r dz[r * ld + j] for j < cols (a bias gradient). The rows are cut into fixed
+// chunks of kColumnSumRows; each chunk sums its rows in order into the tape's scratch, the chunks
+// in parallel, then db adds the chunks' sums in chunk order. The result depends on R and cols
+// only, not on the thread count, and a bias of few outputs over many rows (64 over the 4864
+// token rows of a transformer batch) is shared by the threads, which column blocks were not.
+constexpr int64_t kColumnSumRows = 256;
 template <class T>
-inline void add_column_sums(const T* dz, int64_t ld, int64_t R, int64_t cols, T* db) {
-  constexpr int64_t kCols = 64;
-  const int64_t blocks = (cols + kCols - 1) / kCols;
+inline void add_column_sums(Tape<T>& t, const T* dz, int64_t ld, int64_t R, int64_t cols, T* db) {
+  if (R <= 0 || cols <= 0) return;
+  const int64_t chunks = (R + kColumnSumRows - 1) / kColumnSumRows;
+  T* part = t.scratch(chunks * cols);
 #pragma omp parallel for schedule(static) if (R * cols >= kParallelElems)
-  for (int64_t cb = 0; cb < blocks; ++cb) {
-    const int64_t j0 = cb * kCols, j1 = j0 + kCols < cols ? j0 + kCols : cols;
-    for (int64_t r = 0; r < R; ++r) {
+  for (int64_t c = 0; c < chunks; ++c) {
+    const int64_t r0 = c * kColumnSumRows;
+    const int64_t r1 = r0 + kColumnSumRows < R ? r0 + kColumnSumRows : R;
+    T* p = part + c * cols;
+    const T* first = dz + r0 * ld;
+    for (int64_t j = 0; j < cols; ++j) p[j] = first[j];
+    for (int64_t r = r0 + 1; r < r1; ++r) {
       const T* dzr = dz + r * ld;
-      for (int64_t j = j0; j < j1; ++j) db[j] += dzr[j];
+#pragma omp simd
+      for (int64_t j = 0; j < cols; ++j) p[j] += dzr[j];
     }
+  }
+  for (int64_t c = 0; c < chunks; ++c) {
+    const T* p = part + c * cols;
+#pragma omp simd
+    for (int64_t j = 0; j < cols; ++j) db[j] += p[j];
   }
 }
 

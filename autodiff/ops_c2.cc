@@ -182,7 +182,7 @@ void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
     }
     dz = g;
   }
-  if (db) add_column_sums(dz, m, R, m0, db);  // db (m0) += sum_r dz[r, :m0]
+  if (db) add_column_sums(t, dz, m, R, m0, db);  // db (m0) += sum_r dz[r, :m0]
   const T* x = nx.value;
   // The two blocks of dx are disjoint columns, so both take the same beta.
   run_blocks(

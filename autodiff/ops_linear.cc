@@ -126,8 +126,11 @@ void detail::bw_bmm(Tape<T>& t, const Node<T>& n) {
 
 // ---- linear ------------------------------------------------------------------------------------
 // y = act(x W^T + b). Payload: in = {x, W, b (or -1)}; act; rows = R (rows of x flattened),
-// cols = in features; aux = z = x W^T + b (R, out), kept only when the activation's derivative
-// needs it (silu, gelu, gelu_erf, mish) and the node requires grad.
+// cols = in features; aux = act'(z) (R, out) with z = x W^T + b, kept only when the activation's
+// derivative needs z (silu, gelu, gelu_erf, mish) and the node requires grad. The forward has z
+// at hand (GELU's tanh of it, SiLU's sigmoid), so it evaluates the derivative with the value
+// (act_forward_derivative) and backward needs no activation function; the other activations'
+// derivatives are functions of y, evaluated in backward.
 
 template <class T>
 Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act) {
@@ -149,32 +152,36 @@ Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act) {
   Shape sy = sx;
   sy.dim[sx.rank - 1] = out;
   Var<T> y = t.record(Op::kLinear, sy, {x, W, b}, "linear");
-  const bool keep_z = detail::act_needs_input(act) && t.node(y.id).requires_grad;
-  T* z = keep_z ? t.scratch(R * out) : nullptr;
+  const bool keep_d = detail::act_needs_input(act) && t.node(y.id).requires_grad;
+  T* d = keep_d ? t.scratch(R * out) : nullptr;
   Node<T>& n = t.node(y.id);
   n.act = act;
   n.rows = R;
   n.cols = in;
-  n.aux = z;
+  n.aux = d;
   T* yv = n.out;
-  T* zv = keep_z ? z : yv;
-  gemm<T>(false, true, R, out, in, T(1), x.value(), in, W.value(), in, T(0), zv, out);
+  gemm<T>(false, true, R, out, in, T(1), x.value(), in, W.value(), in, T(0), yv, out);
   const T* bv = b.valid() ? b.value() : nullptr;
   if (act == Act::kNone && !bv) return y;
+  // In place on y: z = y + b, then y = act(z) (and d = act'(z)).
   detail::dispatch_act(act, [&](auto tag) {
     constexpr Act A = decltype(tag)::value;
 #pragma omp parallel for schedule(static) if (R * out >= detail::kParallelElems)
     for (int64_t r = 0; r < R; ++r) {
-      T* zr = zv + r * out;
       T* yr = yv + r * out;
-      if (bv) {
-        for (int64_t j = 0; j < out; ++j) {
-          const T zz = zr[j] + bv[j];
-          zr[j] = zz;
-          yr[j] = detail::act_forward<A>(zz);
+      if (d) {
+        T* dr = d + r * out;
+        if (bv) {
+          for (int64_t j = 0; j < out; ++j)
+            yr[j] = detail::act_forward_derivative<A>(yr[j] + bv[j], dr[j]);
+        } else {
+          for (int64_t j = 0; j < out; ++j)
+            yr[j] = detail::act_forward_derivative<A>(yr[j], dr[j]);
         }
+      } else if (bv) {
+        for (int64_t j = 0; j < out; ++j) yr[j] = detail::act_forward<A>(yr[j] + bv[j]);
       } else {
-        for (int64_t j = 0; j < out; ++j) yr[j] = detail::act_forward<A>(zr[j]);
+        for (int64_t j = 0; j < out; ++j) yr[j] = detail::act_forward<A>(yr[j]);
       }
     }
   });
@@ -190,26 +197,31 @@ void detail::bw_linear(Tape<T>& t, const Node<T>& n) {
   T* dx = grad_gemm_of(t, n, 0, &bx);
   T* dW = grad_gemm_of(t, n, 1, &bw);
   T* db = n.in[2] >= 0 ? grad_of(t, n, 2) : nullptr;
-  // Forward: y = act(z), z = x W^T + b. dz = dy * act'(z).
+  // Forward: y = act(z), z = x W^T + b. dz = dy * act'(z), act'(z) kept by the forward (aux)
+  // or a function of y.
   const T* dz = n.grad;
   if (n.act != Act::kNone) {
     T* g = t.scratch(R * out);
     const T* y = n.value;
-    const T* z = n.aux;
+    const T* d = n.aux;
     dispatch_act(n.act, [&](auto tag) {
       constexpr Act A = decltype(tag)::value;
 #pragma omp parallel for schedule(static) if (R * out >= kParallelElems)
       for (int64_t r = 0; r < R; ++r) {
         const T* dyr = n.grad + r * out;
-        const T* yr = y + r * out;
-        const T* zr = z ? z + r * out : yr;
         T* gr = g + r * out;
-        for (int64_t j = 0; j < out; ++j) gr[j] = dyr[j] * act_derivative<A>(zr[j], yr[j]);
+        if (d) {
+          const T* dr = d + r * out;
+          for (int64_t j = 0; j < out; ++j) gr[j] = dyr[j] * dr[j];
+        } else {
+          const T* yr = y + r * out;
+          for (int64_t j = 0; j < out; ++j) gr[j] = dyr[j] * act_derivative<A>(yr[j], yr[j]);
+        }
       }
     });
     dz = g;
   }
-  if (db) add_column_sums(dz, out, R, out, db);  // db (out) += sum_r dz[r, :]
+  if (db) add_column_sums(t, dz, out, R, out, db);  // db (out) += sum_r dz[r, :]
   // dx (R, in) += dz W ; dW (out, in) += dz^T x (beta 0 when this is the first contribution).
   if (dx) gemm<T>(false, false, R, in, out, T(1), dz, out, W, in, bx, dx, in);
   if (dW) gemm<T>(true, false, out, in, R, T(1), dz, out, x, in, bw, dW, in);

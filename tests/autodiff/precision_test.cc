@@ -216,6 +216,40 @@ TEST(Determinism, NonGemmKernelsAreIndependentOfTheThreadCount) {
   EXPECT_EQ(0, std::memcmp(one.data(), two.data(), sizeof(float) * one.size()));
 }
 
+// A bias gradient over more rows than one chunk of the column sums (kColumnSumRows, here 4
+// chunks, the last one partial): the sums of the upstream gradient's columns (in double), and
+// in float the same bits at 1 and 2 threads (no GEMM reaches db: the loss is linear in y).
+TEST(Determinism, BiasGradientOverManyRowsIsTheColumnSumAtAnyThreadCount) {
+  const int64_t R = 900, in = 3, out = 70;
+  {
+    Param<double> x("x", {R, in}), W("W", {out, in}), b("b", {out}), c("c", {R, out});
+    randomize(x, 1);
+    randomize(W, 2);
+    randomize(c, 3);
+    Tape<double> t;
+    t.backward(sum(mul(linear(t.param(x), t.param(W), t.param(b)), t.constant(c.value))));
+    for (int64_t j = 0; j < out; ++j) {
+      double want = 0;
+      for (int64_t r = 0; r < R; ++r) want += c.value[r * out + j];
+      EXPECT_NEAR(b.grad[j], want, 1e-12) << "column " << j;
+    }
+  }
+  auto run = [&](int threads) {
+    omp_set_num_threads(threads);
+    Param<float> x("x", {R, in}), W("W", {out, in}), b("b", {out}), c("c", {R, out});
+    randomize(x.value, 1);
+    randomize(W.value, 2);
+    randomize(c.value, 3);
+    Tape<float> t;
+    t.backward(sum(mul(linear(t.param(x), t.param(W), t.param(b)), t.constant(c.value))));
+    return std::vector<float>(b.grad.data(), b.grad.data() + out);
+  };
+  const int saved = omp_get_max_threads();
+  const std::vector<float> one = run(1), two = run(2);
+  omp_set_num_threads(saved);
+  EXPECT_EQ(0, std::memcmp(one.data(), two.data(), sizeof(float) * out));
+}
+
 // The recorder sees the three GEMMs of a linear layer's forward and backward with their shapes
 // (the bench's GEMM floor replays them), and nothing once it is unset.
 TEST(Gemm, RecorderSeesEveryFloatGemmOfALinearLayer) {
