@@ -122,6 +122,29 @@ constexpr int64_t kMaxTransposedKeys = 64;
 
 inline int64_t round_up16(int64_t n) { return (n + 15) & ~int64_t(15); }
 
+// max_j a[j] over n entries (a multiple of 16): 16 lanes, then pairwise; -inf if all are.
+// (x > m ? x : m is one vector max; a NaN entry is not propagated, as std::max(m, x) did not.)
+template <class T>
+inline T lanes16_max(const T* a, int64_t n) {
+  alignas(64) T m[16];
+  for (int jj = 0; jj < 16; ++jj) m[jj] = a[jj];
+  for (int64_t j0 = 16; j0 < n; j0 += 16) {
+#pragma omp simd
+    for (int jj = 0; jj < 16; ++jj) m[jj] = a[j0 + jj] > m[jj] ? a[j0 + jj] : m[jj];
+  }
+  for (int w = 8; w >= 1; w /= 2)
+    for (int jj = 0; jj < w; ++jj) m[jj] = m[jj + w] > m[jj] ? m[jj + w] : m[jj];
+  return m[0];
+}
+
+// The sum of 16 lanes, pairwise (a fixed order). Overwrites acc.
+template <class T>
+inline T lanes16_sum(T* acc) {
+  for (int w = 8; w >= 1; w /= 2)
+    for (int jj = 0; jj < w; ++jj) acc[jj] += acc[jj + w];
+  return acc[0];
+}
+
 // Where a head's D columns lie in a row: with S = 1 (attention) one run of D columns; with
 // S = 2 (c2_attention) two runs of D / 2, the second `seg` columns after the first. Column d of
 // the head is at (d / (D / S)) * seg + d % (D / S).
@@ -270,28 +293,26 @@ void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T
         for (int64_t j = 0; j < Tk; ++j)
           if (!keep[i * Tk + j]) sr[j] = kNegInf;
       for (int64_t j = Tk; j < ldt; ++j) sr[j] = kNegInf;
-      T mx = kNegInf;
-#pragma omp simd reduction(max : mx)
-      for (int64_t j = 0; j < ldt; ++j) mx = std::max(mx, sr[j]);
-      // OpenMP lets each lane of a max reduction start at the type's lowest() (Clang does; GCC
-      // starts at -inf), so a row of -inf scores can reduce to lowest(): then find the exact
-      // maximum (this path is taken only by rows with nothing, or next to nothing, to attend to).
-      if (!(mx > std::numeric_limits<T>::lowest())) {
-        mx = kNegInf;
-        for (int64_t j = 0; j < Tk; ++j) mx = std::max(mx, sr[j]);
-      }
+      // The row's maximum and sum over 16 lanes (ldt is a multiple of 16), then the lanes
+      // pairwise: `omp simd reduction(max)` compiled to a serial chain of scalar maxima here
+      // (GCC 12), a quarter of the kernel's time, and the sum's lanes were added one by one.
+      const T mx = lanes16_max(sr, ldt);
       T* p = P + i * Tk;
       if (mx == kNegInf) {  // nothing to attend to: P_i = 0 and O_i = 0 below
         for (int64_t j = 0; j < Tk; ++j) p[j] = T(0);
         continue;
       }
-      T sum = 0;
-#pragma omp simd reduction(+ : sum)
-      for (int64_t j = 0; j < ldt; ++j) {
-        sr[j] = detail::exp_of(sr[j] - mx);  // the padding and masked-out scores: exactly 0
-        sum += sr[j];
+      alignas(64) T acc[16] = {};
+      for (int64_t j0 = 0; j0 < ldt; j0 += 16) {
+#pragma omp simd
+        for (int jj = 0; jj < 16; ++jj) {
+          // the padding and masked-out scores: exactly 0
+          const T e = detail::exp_of(sr[j0 + jj] - mx);
+          sr[j0 + jj] = e;
+          acc[jj] += e;
+        }
       }
-      const T inv = T(1) / sum;
+      const T inv = T(1) / lanes16_sum(acc);
 #pragma omp simd
       for (int64_t j = 0; j < Tk; ++j) p[j] = sr[j] * inv;
     }
