@@ -25,7 +25,7 @@ namespace {
 using symflow::test::Field;
 using symflow::test::kFields;
 
-std::shared_ptr<const fm::PolicyModel> untrained(const Field& f) {
+fm::TrainConfig toy_config(const Field& f) {
   fm::TrainConfig c = symflow::test::small_config(f);
   c.obs_horizon = 2;
   c.pred_horizon = 4;
@@ -34,7 +34,11 @@ std::shared_ptr<const fm::PolicyModel> untrained(const Field& f) {
   c.depth = 2;
   c.integration_steps = 4;
   c.seed = 11;
-  return symflow::test::untrained_toy_model(c);
+  return c;
+}
+
+std::shared_ptr<const fm::PolicyModel> untrained(const Field& f) {
+  return symflow::test::untrained_toy_model(toy_config(f));
 }
 
 }  // namespace
@@ -74,15 +78,7 @@ TEST(TwinEval, EquivariantPoliciesRollOutMirrorImagesPlainOnesDoNot) {
 // A NaN in the twins' actions is a divergence even at an infinite tolerance (the deviation
 // stored for it is the largest double, which an infinite tolerance would otherwise admit).
 TEST(TwinEval, NaNTwinsDivergeAtAnyTolerance) {
-  fm::TrainConfig c = symflow::test::small_config(kFields[0]);
-  c.obs_horizon = 2;
-  c.pred_horizon = 4;
-  c.action_horizon = 2;
-  c.width = 32;
-  c.depth = 2;
-  c.integration_steps = 4;
-  c.seed = 11;
-  auto model = std::const_pointer_cast<fm::PolicyModel>(symflow::test::untrained_toy_model(c));
+  auto model = std::const_pointer_cast<fm::PolicyModel>(untrained(kFields[0]));
   auto named = model->field->named_parameters();
   ASSERT_FALSE(named.empty());
   for (auto& [name, p] : named) p->value[0] = std::numeric_limits<float>::quiet_NaN();
