@@ -9,6 +9,7 @@ namespace symflow::exp {
 
 void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget,
                      const Sweep& sweep) {
+  if (budget.select_tasks("can-in-bowl").empty()) return;
   Experiment x(out_dir, budget, "can_in_bowl", sweep);
   Table t = method_comparison(
       x, {{"can_in_bowl", "", fm::ConfigSet::kE, budget.demos, fm::Method::kBaseline, 0}},

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <stdexcept>
+#include <tuple>
 
 #include "common/stats.h"
 #include "flowmatch/policy.h"
@@ -61,7 +62,7 @@ Budget Budget::named(const std::string& name) {
 }
 
 nlohmann::json Budget::to_json() const {
-  return {{"name", name},
+  nlohmann::json j = {{"name", name},
           {"demos", demos},
           {"demo_counts", demo_counts},
           {"seeds", seeds},
@@ -76,6 +77,37 @@ nlohmann::json Budget::to_json() const {
             {"demo_counts", pusht.demo_counts},
             {"action_noise", pusht.action_noise},
             {"train", fm::pusht_recipe(name)}}}};
+  if (!tasks.empty()) j["tasks"] = tasks;
+  return j;
+}
+
+nlohmann::json Budget::protocol_json() const {
+  nlohmann::json j = to_json();
+  j.erase("methods");
+  j.erase("tasks");
+  return j;
+}
+
+const std::vector<std::string>& experiment_tasks(const std::string& experiment) {
+  static const std::vector<std::pair<std::string, std::vector<std::string>>> kTasks = {
+      {"table1", {"box_lift", "cabinet_open"}},
+      {"sample-efficiency", {"reach", "box_lift", "cabinet_open", "can_in_bowl"}},
+      {"spatial", {"reach", "cabinet_open"}},
+      {"can-in-bowl", {"can_in_bowl"}},
+      {"pusht", {"pusht"}}};
+  for (const auto& [name, tasks] : kTasks)
+    if (name == experiment) return tasks;
+  throw std::invalid_argument("unknown experiment '" + experiment +
+                              "': expected table1, sample-efficiency, spatial, can-in-bowl or "
+                              "pusht");
+}
+
+std::vector<std::string> Budget::select_tasks(const std::string& experiment) const {
+  std::vector<std::string> out;
+  for (const std::string& t : experiment_tasks(experiment))
+    if (tasks.empty() || std::find(tasks.begin(), tasks.end(), t) != tasks.end())
+      out.push_back(t);
+  return out;
 }
 
 std::string CellSpec::data_name() const {
@@ -215,9 +247,18 @@ nlohmann::json Experiment::read_cell(const CellSpec& spec, const fs::path& cell_
   fm::TrainConfig cfg = train_config(spec.task);
   cfg.method = spec.method;
   cfg.seed = spec.seed;
-  const nlohmann::json want_train = fm::to_json(cfg), want_budget = budget_.to_json();
-  for (const auto& [key, want] : {std::pair{"train", &want_train}, {"budget", &want_budget}})
-    if (!cell.contains(key) || cell[key] != *want)
+  const nlohmann::json want_train = fm::to_json(cfg), want_budget = budget_.protocol_json();
+  // The selections (methods, tasks) of the run that wrote the cell do not matter.
+  nlohmann::json got_budget = cell.value("budget", nlohmann::json());
+  if (got_budget.is_object()) {
+    got_budget.erase("methods");
+    got_budget.erase("tasks");
+  }
+  const nlohmann::json got_train = cell.value("train", nlohmann::json());
+  using Pair = std::tuple<const char*, const nlohmann::json*, const nlohmann::json*>;
+  for (const auto& [key, got, want] :
+       {Pair{"train", &got_train, &want_train}, Pair{"budget", &got_budget, &want_budget}})
+    if (*got != *want)
       throw std::runtime_error(cell_file.string() + ": the cell was run with a different '" +
                                key + "' than this run has; use a new output folder (or delete "
                                "the cell file to run it again)");

@@ -36,6 +36,10 @@ struct Budget {
   int eval_episodes = 50;    // rollouts per configuration per seed
   int render_episodes = 1;   // rendered policy rollouts per configuration (first seed only)
   std::vector<std::string> methods = {"baseline", "symaug", "equivreg", "equivnet"};
+  // The tasks to run (`reproduce --tasks`): a subset of each experiment's own; empty: all.
+  // Like `methods`, a selection, not part of the protocol: a resumed run may select others
+  // and reuses the cells it shares with the earlier one (protocol_json()).
+  std::vector<std::string> tasks;
   // TrainConfig fields set for every cell on top of the preset (and Push-T's recipe), e.g.
   // {"arch": "mlp"} for the MLP rows of the architecture ablation (`symflow reproduce --set`;
   // an "arch" here selects that network's preset, fm::TrainConfig::preset). A cell's method and
@@ -61,7 +65,16 @@ struct Budget {
 
   static Budget named(const std::string& name);  // throws on an unknown name
   nlohmann::json to_json() const;
+  // to_json() without the selections (methods, tasks): what a resumed cell must agree with.
+  nlohmann::json protocol_json() const;
+  // experiment_tasks(experiment) in its order, filtered by `tasks` (all when it is empty); may
+  // be empty when `tasks` names none of them.
+  std::vector<std::string> select_tasks(const std::string& experiment) const;
 };
+
+// The tasks of each experiment of `symflow reproduce` (table1, sample-efficiency, spatial,
+// can-in-bowl, pusht), in the order it runs them; throws std::invalid_argument on another name.
+const std::vector<std::string>& experiment_tasks(const std::string& experiment);
 
 // How the cells of an experiment are shared over the ranks of a group (run_experiment()).
 //  - kAll: this process runs every cell and writes every output (a serial run).

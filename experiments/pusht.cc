@@ -9,6 +9,7 @@ namespace symflow::exp {
 
 void run_pusht(const std::filesystem::path& out_dir, const Budget& budget,
                const Sweep& sweep) {
+  if (budget.select_tasks("pusht").empty()) return;
   Experiment x(out_dir, budget, "pusht", sweep);
   Table eff = demo_sweep(
       x, "pusht", "", fm::ConfigSet::kBoth, budget.pusht.demo_counts,

@@ -9,8 +9,10 @@ namespace symflow::exp {
 
 void run_sample_efficiency(const std::filesystem::path& out_dir, const Budget& budget,
                            const Sweep& sweep) {
+  const std::vector<std::string> tasks = budget.select_tasks("sample-efficiency");
+  if (tasks.empty()) return;
   Experiment x(out_dir, budget, "sample_efficiency", sweep);
-  for (const std::string task : {"reach", "box_lift", "cabinet_open", "can_in_bowl"}) {
+  for (const std::string& task : tasks) {
     Table t = demo_sweep(x, task, "", fm::ConfigSet::kBoth, budget.demo_counts,
                          out_dir / ("sample_efficiency_" + task),
                          "Sample efficiency, " + task + " (demonstrations from e and g_r, " +

@@ -9,8 +9,10 @@ namespace symflow::exp {
 
 void run_spatial(const std::filesystem::path& out_dir, const Budget& budget,
                  const Sweep& sweep) {
+  const std::vector<std::string> tasks = budget.select_tasks("spatial");
+  if (tasks.empty()) return;
   Experiment x(out_dir, budget, "spatial", sweep);
-  for (const std::string task : {"reach", "cabinet_open"}) {
+  for (const std::string& task : tasks) {
     std::vector<CellSpec> data;
     for (const std::string v : {"narrow", "wide"})
       data.push_back({task, v, fm::ConfigSet::kBoth, budget.demos, fm::Method::kBaseline, 0});

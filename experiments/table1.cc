@@ -34,8 +34,9 @@ std::string fmt3(const double v[3]) {
 
 void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
                 const Sweep& sweep) {
+  const std::vector<std::string> tasks = budget.select_tasks("table1");
+  if (tasks.empty()) return;
   Experiment x(out_dir, budget, "table1", sweep);
-  const std::vector<std::string> tasks = {"box_lift", "cabinet_open"};
   std::map<std::pair<std::string, std::string>, Aggregate> agg;  // (task, method)
   std::vector<StatGroup> groups;
   for (const auto& task : tasks) {
@@ -50,9 +51,10 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
   }
 
   Table t;
-  t.header = {"method", "box_lift e", "box_lift g_r", "box_lift total", "cabinet_open e",
-              "cabinet_open g_r", "cabinet_open total", "paper box_lift e / g_r / total",
-              "paper cabinet_open e / g_r / total"};
+  t.header = {"method"};
+  for (const auto& task : tasks)
+    for (const char* c : {" e", " g_r", " total"}) t.header.push_back(task + c);
+  for (const auto& task : tasks) t.header.push_back("paper " + task + " e / g_r / total");
   for (const auto& m : budget.methods) {
     std::vector<std::string> row = {m};
     for (const auto& task : tasks) {
@@ -62,10 +64,8 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
       row.push_back(format_spread(a.total));
     }
     for (const auto& p : kPaper)
-      if (m == p.method) {
-        row.push_back(fmt3(p.box));
-        row.push_back(fmt3(p.cabinet));
-      }
+      if (m == p.method)
+        for (const auto& task : tasks) row.push_back(fmt3(task == "box_lift" ? p.box : p.cabinet));
     row.resize(t.header.size());
     t.rows.push_back(row);
   }
@@ -79,7 +79,8 @@ void run_table1(const std::filesystem::path& out_dir, const Budget& budget,
               " rollouts per configuration)";
   fig.ylabel = "success rate";
   fig.bars = true;
-  fig.categories = {"box_lift e", "box_lift g_r", "cabinet_open e", "cabinet_open g_r"};
+  for (const auto& task : tasks)
+    for (const char* c : {" e", " g_r"}) fig.categories.push_back(task + c);
   std::vector<Series> series;
   for (const auto& m : budget.methods) {
     Series s{m, {}, {}, {}};

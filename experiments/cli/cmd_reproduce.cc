@@ -1,4 +1,5 @@
 // `symflow reproduce`: the paper's experiments at a budget (smoke, quick, paper).
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -16,6 +17,7 @@ struct ReproduceArgs {
   std::string budget = "quick";
   std::string out;
   std::string methods;  // comma-separated subset of the four methods (default: all)
+  std::string tasks;    // comma-separated subset of the experiment's tasks (default: all)
   int seeds = 0;        // override the budget's number of training seeds (0: keep)
   int episodes = 0;     // override the budget's evaluation rollouts per configuration (0: keep)
   int renders = -1;     // override the budget's rendered rollouts per configuration (-1: keep)
@@ -36,6 +38,28 @@ void run_reproduce(const ReproduceArgs& a) {
         m += c;
       }
     }
+  }
+  // --tasks: each must be a task of the experiment (of one of them with `all`).
+  std::vector<std::string> known;
+  for (const char* e : {"table1", "sample-efficiency", "spatial", "can-in-bowl", "pusht"})
+    if (a.which == "all" || a.which == e)
+      for (const std::string& t : exp::experiment_tasks(e))
+        if (std::find(known.begin(), known.end(), t) == known.end()) known.push_back(t);
+  std::string t;
+  for (char c : a.tasks + ",") {
+    if (c != ',') {
+      t += c;
+      continue;
+    }
+    if (t.empty()) continue;
+    if (std::find(known.begin(), known.end(), t) == known.end()) {
+      std::string list;
+      for (const std::string& k : known) list += (list.empty() ? "" : ", ") + k;
+      throw std::invalid_argument("reproduce: --tasks '" + t + "' is not a task of " + a.which +
+                                  " (its tasks: " + list + ")");
+    }
+    b.tasks.push_back(t);
+    t.clear();
   }
   if (a.seeds < 0 || a.episodes < 0)
     throw std::invalid_argument("reproduce: --seeds and --episodes must be positive");
@@ -79,6 +103,9 @@ Register reg("reproduce", [](CLI::App& app) {
   cmd->add_option("--out", args->out, "Output folder (default results/<experiment>-<budget>)");
   cmd->add_option("--methods", args->methods,
                   "Comma-separated methods (default: baseline,symaug,equivreg,equivnet)");
+  cmd->add_option("--tasks", args->tasks,
+                  "Comma-separated tasks of the experiment (default: all of them; table1: "
+                  "box_lift,cabinet_open); cells already computed in --out are reused");
   cmd->add_option("--seeds", args->seeds, "Training seeds per cell (default: the budget's)");
   cmd->add_option("--episodes", args->episodes,
                   "Evaluation rollouts per configuration (default: the budget's)");

@@ -324,6 +324,9 @@ TEST(CliErrors, Reproduce) {
   expect_refused(
       {"reproduce", "table1", "--budget", "smoke", "--methods", "baseline,telepathy", "--out", o},
       {"telepathy"});
+  expect_refused({"reproduce", "table1", "--budget", "smoke", "--tasks", "box_lift,pusht",
+                  "--out", o},
+                 {"--tasks 'pusht'", "table1", "box_lift, cabinet_open"});
   expect_refused({"reproduce", "table1", "--budget", "smoke", "--seeds", "-1", "--out", o},
                  {"--seeds"});
   expect_refused({"reproduce", "table1", "--budget", "smoke", "--episodes", "-3", "--out", o},

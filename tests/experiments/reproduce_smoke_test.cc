@@ -301,6 +301,44 @@ TEST_F(ReproduceSmoke, TrainOverridesReachEveryCell) {
   exp::Budget own = b;
   own.train_overrides["seed"] = 3;
   EXPECT_THROW(exp::run_can_in_bowl(root() / "can2", own), std::invalid_argument);
+  // Methods and tasks are selections, not protocol: a run of fewer methods reuses the cells
+  // (the cell file is not written again), and a task selection without can_in_bowl runs
+  // nothing.
+  const fs::path cell =
+      root() / "can" / "cells" / "can_in_bowl-default-e-3" / "baseline" / "seed0.json";
+  const std::string before = slurp(cell.string());
+  const auto written = fs::last_write_time(cell);
+  exp::Budget fewer = b;
+  fewer.methods = {"baseline"};
+  fewer.tasks = {"can_in_bowl"};
+  exp::run_can_in_bowl(root() / "can", fewer);
+  EXPECT_EQ(fs::last_write_time(cell), written);
+  EXPECT_EQ(slurp(cell.string()), before);
+  const std::string table = slurp((root() / "can" / "can_in_bowl.md").string());
+  EXPECT_NE(table.find("baseline"), std::string::npos);
+  EXPECT_EQ(table.find("equivnet"), std::string::npos);
+  exp::Budget elsewhere = b;
+  elsewhere.tasks = {"box_lift"};
+  exp::run_can_in_bowl(root() / "can3", elsewhere);
+  EXPECT_FALSE(fs::exists(root() / "can3"));
+}
+
+TEST(Budget, TasksAreASelectionOfTheExperimentsOwnInItsOrder) {
+  exp::Budget b = exp::Budget::named("smoke");
+  EXPECT_EQ(b.select_tasks("table1"), (std::vector<std::string>{"box_lift", "cabinet_open"}));
+  b.tasks = {"cabinet_open", "reach"};
+  EXPECT_EQ(b.select_tasks("table1"), (std::vector<std::string>{"cabinet_open"}));
+  EXPECT_EQ(b.select_tasks("sample-efficiency"),
+            (std::vector<std::string>{"reach", "cabinet_open"}));
+  EXPECT_TRUE(b.select_tasks("pusht").empty());
+  EXPECT_THROW(b.select_tasks("table2"), std::invalid_argument);
+  // The protocol leaves the selections out; the record keeps them.
+  const nlohmann::json p = b.protocol_json();
+  EXPECT_FALSE(p.contains("methods"));
+  EXPECT_FALSE(p.contains("tasks"));
+  EXPECT_EQ(b.to_json().at("tasks"), b.tasks);
+  b.methods = {"baseline"};
+  EXPECT_EQ(b.protocol_json(), p);
 }
 
 TEST_F(ReproduceSmoke, OtherExperiments) {
