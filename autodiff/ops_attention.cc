@@ -123,7 +123,8 @@ constexpr int64_t kMaxTransposedKeys = 64;
 inline int64_t round_up16(int64_t n) { return (n + 15) & ~int64_t(15); }
 
 // max_j a[j] over n entries (a multiple of 16): 16 lanes, then pairwise; -inf if all are.
-// (x > m ? x : m is one vector max; a NaN entry is not propagated, as std::max(m, x) did not.)
+// (x > m ? x : m is one vector max. A NaN score may or may not reach the maximum; either way
+// it makes the row's sum, and so its probabilities, NaN.)
 template <class T>
 inline T lanes16_max(const T* a, int64_t n) {
   alignas(64) T m[16];
