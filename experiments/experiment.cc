@@ -81,12 +81,18 @@ nlohmann::json Budget::to_json() const {
   return j;
 }
 
-nlohmann::json Budget::protocol_json() const {
-  nlohmann::json j = to_json();
-  j.erase("methods");
-  j.erase("tasks");
-  return j;
+namespace {
+// A budget's record without its selections (methods, tasks).
+nlohmann::json without_selections(nlohmann::json budget) {
+  if (budget.is_object()) {
+    budget.erase("methods");
+    budget.erase("tasks");
+  }
+  return budget;
 }
+}  // namespace
+
+nlohmann::json Budget::protocol_json() const { return without_selections(to_json()); }
 
 const std::vector<std::string>& experiment_tasks(const std::string& experiment) {
   static const std::vector<std::pair<std::string, std::vector<std::string>>> kTasks = {
@@ -249,11 +255,7 @@ nlohmann::json Experiment::read_cell(const CellSpec& spec, const fs::path& cell_
   cfg.seed = spec.seed;
   const nlohmann::json want_train = fm::to_json(cfg), want_budget = budget_.protocol_json();
   // The selections (methods, tasks) of the run that wrote the cell do not matter.
-  nlohmann::json got_budget = cell.value("budget", nlohmann::json());
-  if (got_budget.is_object()) {
-    got_budget.erase("methods");
-    got_budget.erase("tasks");
-  }
+  const nlohmann::json got_budget = without_selections(cell.value("budget", nlohmann::json()));
   const nlohmann::json got_train = cell.value("train", nlohmann::json());
   using Pair = std::tuple<const char*, const nlohmann::json*, const nlohmann::json*>;
   for (const auto& [key, got, want] :

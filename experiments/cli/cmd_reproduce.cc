@@ -25,19 +25,27 @@ struct ReproduceArgs {
   std::vector<std::string> overrides;  // --set key=value: TrainConfig fields for every cell
 };
 
+// The non-empty items of a comma-separated list, in order.
+std::vector<std::string> split_commas(const std::string& list) {
+  std::vector<std::string> out;
+  std::string item;
+  for (char c : list + ",") {
+    if (c != ',') {
+      item += c;
+    } else if (!item.empty()) {
+      out.push_back(item);
+      item.clear();
+    }
+  }
+  return out;
+}
+
 void run_reproduce(const ReproduceArgs& a) {
   exp::Budget b = exp::Budget::named(a.budget);
   if (!a.methods.empty()) {
     b.methods.clear();
-    std::string m;
-    for (char c : a.methods + ",") {
-      if (c == ',') {
-        if (!m.empty()) b.methods.push_back(fm::method_name(fm::parse_method(m)));
-        m.clear();
-      } else {
-        m += c;
-      }
-    }
+    for (const std::string& m : split_commas(a.methods))
+      b.methods.push_back(fm::method_name(fm::parse_method(m)));
   }
   // --tasks: each must be a task of the experiment (of one of them with `all`).
   std::vector<std::string> known;
@@ -45,13 +53,7 @@ void run_reproduce(const ReproduceArgs& a) {
     if (a.which == "all" || a.which == e)
       for (const std::string& t : exp::experiment_tasks(e))
         if (std::find(known.begin(), known.end(), t) == known.end()) known.push_back(t);
-  std::string t;
-  for (char c : a.tasks + ",") {
-    if (c != ',') {
-      t += c;
-      continue;
-    }
-    if (t.empty()) continue;
+  for (const std::string& t : split_commas(a.tasks)) {
     if (std::find(known.begin(), known.end(), t) == known.end()) {
       std::string list;
       for (const std::string& k : known) list += (list.empty() ? "" : ", ") + k;
@@ -59,7 +61,6 @@ void run_reproduce(const ReproduceArgs& a) {
                                   " (its tasks: " + list + ")");
     }
     b.tasks.push_back(t);
-    t.clear();
   }
   if (a.seeds < 0 || a.episodes < 0)
     throw std::invalid_argument("reproduce: --seeds and --episodes must be positive");
