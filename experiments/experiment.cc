@@ -94,18 +94,24 @@ nlohmann::json without_selections(nlohmann::json budget) {
 
 nlohmann::json Budget::protocol_json() const { return without_selections(to_json()); }
 
+const std::vector<ExperimentInfo>& experiments() {
+  static const std::vector<ExperimentInfo> kAll = {
+      {"table1", {"box_lift", "cabinet_open"}, run_table1},
+      {"sample-efficiency", {"reach", "box_lift", "cabinet_open", "can_in_bowl"},
+       run_sample_efficiency},
+      {"spatial", {"reach", "cabinet_open"}, run_spatial},
+      {"can-in-bowl", {"can_in_bowl"}, run_can_in_bowl},
+      {"pusht", {"pusht"}, run_pusht}};
+  return kAll;
+}
+
 const std::vector<std::string>& experiment_tasks(const std::string& experiment) {
-  static const std::vector<std::pair<std::string, std::vector<std::string>>> kTasks = {
-      {"table1", {"box_lift", "cabinet_open"}},
-      {"sample-efficiency", {"reach", "box_lift", "cabinet_open", "can_in_bowl"}},
-      {"spatial", {"reach", "cabinet_open"}},
-      {"can-in-bowl", {"can_in_bowl"}},
-      {"pusht", {"pusht"}}};
-  for (const auto& [name, tasks] : kTasks)
-    if (name == experiment) return tasks;
-  throw std::invalid_argument("unknown experiment '" + experiment +
-                              "': expected table1, sample-efficiency, spatial, can-in-bowl or "
-                              "pusht");
+  std::string names;
+  for (const ExperimentInfo& e : experiments()) {
+    if (e.name == experiment) return e.tasks;
+    names += (names.empty() ? "" : ", ") + e.name;
+  }
+  throw std::invalid_argument("unknown experiment '" + experiment + "': expected one of " + names);
 }
 
 std::vector<std::string> Budget::select_tasks(const std::string& experiment) const {

@@ -72,8 +72,8 @@ struct Budget {
   std::vector<std::string> select_tasks(const std::string& experiment) const;
 };
 
-// The tasks of each experiment of `symflow reproduce` (table1, sample-efficiency, spatial,
-// can-in-bowl, pusht), in the order it runs them; throws std::invalid_argument on another name.
+// The tasks of an experiment of `symflow reproduce` (experiments() below), in the order it runs
+// them; throws std::invalid_argument, naming the experiments, on another name.
 const std::vector<std::string>& experiment_tasks(const std::string& experiment);
 
 // How the cells of an experiment are shared over the ranks of a group (run_experiment()).
@@ -231,6 +231,17 @@ void run_spatial(const std::filesystem::path& out_dir, const Budget& budget, con
 void run_can_in_bowl(const std::filesystem::path& out_dir, const Budget& budget,
                      const Sweep& sweep = {});
 void run_pusht(const std::filesystem::path& out_dir, const Budget& budget, const Sweep& sweep = {});
+
+// One experiment of `symflow reproduce`: its name, its tasks in the order it runs them, and the
+// function that runs it.
+struct ExperimentInfo {
+  std::string name;
+  std::vector<std::string> tasks;
+  void (*run)(const std::filesystem::path&, const Budget&, const Sweep&);
+};
+// Every experiment, in the order `reproduce all` runs them (table1, sample-efficiency, spatial,
+// can-in-bowl, pusht).
+const std::vector<ExperimentInfo>& experiments();
 
 }  // namespace symflow::exp
 

@@ -5,6 +5,8 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "experiments/cli/command.h"
 #include "experiments/experiment.h"
@@ -24,6 +26,14 @@ struct ReproduceArgs {
   int threads = 0;      // per process (0: the preset's; under MPI the cores shared by the ranks)
   std::vector<std::string> overrides;  // --set key=value: TrainConfig fields for every cell
 };
+
+// What the positional argument accepts: every experiment's name, then "all".
+std::vector<std::string> experiment_choices() {
+  std::vector<std::string> out;
+  for (const exp::ExperimentInfo& e : exp::experiments()) out.push_back(e.name);
+  out.emplace_back("all");
+  return out;
+}
 
 // The non-empty items of a comma-separated list, in order.
 std::vector<std::string> split_commas(const std::string& list) {
@@ -49,9 +59,9 @@ void run_reproduce(const ReproduceArgs& a) {
   }
   // --tasks: each must be a task of the experiment (of one of them with `all`).
   std::vector<std::string> known;
-  for (const char* e : {"table1", "sample-efficiency", "spatial", "can-in-bowl", "pusht"})
-    if (a.which == "all" || a.which == e)
-      for (const std::string& t : exp::experiment_tasks(e))
+  for (const exp::ExperimentInfo& e : exp::experiments())
+    if (a.which == "all" || a.which == e.name)
+      for (const std::string& t : e.tasks)
         if (std::find(known.begin(), known.end(), t) == known.end()) known.push_back(t);
   for (const std::string& t : split_commas(a.tasks)) {
     if (std::find(known.begin(), known.end(), t) == known.end()) {
@@ -73,31 +83,25 @@ void run_reproduce(const ReproduceArgs& a) {
                     : std::filesystem::path(a.out);
   if (a.threads < 0) throw std::invalid_argument("reproduce: --threads must be positive");
   const bool all = a.which == "all";
-  auto sub = [&](const char* name) { return all ? out / name : out; };
+  auto sub = [&](const std::string& name) { return all ? out / name : out; };
   // The cells of each experiment are shared over the ranks (one rank: run here).
   dist::Comm& w = world();
   const int threads = a.threads > 0 ? a.threads : default_threads(0);
-  using Run = void (*)(const std::filesystem::path&, const exp::Budget&, const exp::Sweep&);
-  const std::pair<const char*, Run> experiments[] = {{"table1", exp::run_table1},
-                                                     {"sample-efficiency", exp::run_sample_efficiency},
-                                                     {"spatial", exp::run_spatial},
-                                                     {"can-in-bowl", exp::run_can_in_bowl},
-                                                     {"pusht", exp::run_pusht}};
-  for (const auto& [name, fn] : experiments)
-    if (all || a.which == name)
-      exp::run_experiment(w, threads, [&, fn = fn, name = name](const exp::Sweep& s) {
-        fn(sub(name), b, s);
-      });
+  for (const exp::ExperimentInfo& e : exp::experiments())
+    if (all || a.which == e.name)
+      exp::run_experiment(w, threads,
+                          [&](const exp::Sweep& s) { e.run(sub(e.name), b, s); });
   if (w.is_root()) std::printf("results in %s\n", out.string().c_str());
 }
 
 Register reg("reproduce", [](CLI::App& app) {
   auto args = std::make_shared<ReproduceArgs>();
   auto* cmd = app.add_subcommand("reproduce", "Reproduce the paper's tables and figures");
-  cmd->add_option("experiment", args->which,
-                  "table1, sample-efficiency, spatial, can-in-bowl, pusht or all")
-      ->required()
-      ->check(CLI::IsMember({"table1", "sample-efficiency", "spatial", "can-in-bowl", "pusht", "all"}));
+  const std::vector<std::string> choices = experiment_choices();
+  std::string names;
+  for (size_t i = 0; i < choices.size(); ++i)
+    names += (i == 0 ? "" : i + 1 == choices.size() ? " or " : ", ") + choices[i];
+  cmd->add_option("experiment", args->which, names)->required()->check(CLI::IsMember(choices));
   cmd->add_option("--budget", args->budget, "smoke, quick or paper")
       ->capture_default_str()
       ->check(CLI::IsMember({"smoke", "quick", "paper"}));

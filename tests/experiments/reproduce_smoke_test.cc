@@ -332,6 +332,22 @@ TEST(Budget, TasksAreASelectionOfTheExperimentsOwnInItsOrder) {
             (std::vector<std::string>{"reach", "cabinet_open"}));
   EXPECT_TRUE(b.select_tasks("pusht").empty());
   EXPECT_THROW(b.select_tasks("table2"), std::invalid_argument);
+  // One registry names the experiments (in the order of `reproduce all`) and their tasks; the
+  // error for another name lists them.
+  std::vector<std::string> names;
+  for (const exp::ExperimentInfo& e : exp::experiments()) {
+    names.push_back(e.name);
+    EXPECT_FALSE(e.tasks.empty()) << e.name;
+    EXPECT_NE(e.run, nullptr) << e.name;
+  }
+  EXPECT_EQ(names, (std::vector<std::string>{"table1", "sample-efficiency", "spatial",
+                                             "can-in-bowl", "pusht"}));
+  try {
+    exp::experiment_tasks("table2");
+    ADD_FAILURE() << "no error for an unknown experiment";
+  } catch (const std::invalid_argument& e) {
+    for (const std::string& n : names) EXPECT_NE(std::string(e.what()).find(n), std::string::npos);
+  }
   // The protocol leaves the selections out; the record keeps them.
   const nlohmann::json p = b.protocol_json();
   EXPECT_FALSE(p.contains("methods"));
