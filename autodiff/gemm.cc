@@ -42,8 +42,19 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
       for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.f ? 0.f : beta * C[i * ldc + j];
     return;
   }
+  // Small products with more than a few rows run on the calling thread: oneDNN's split of them
+  // over two threads costs more than it saves (the transformer's batch-1 velocity, 19-row
+  // products of width 128 to 512: 10-step sample 5.8-6.9 ms on two threads, 4.2-5.2 ms with
+  // this rule). Matrix-vector products (fewer rows) are bound by reading the weights and keep
+  // every thread (the MLP's batch-1 velocity: 0.035-0.044 ms, 0.045-0.050 ms on one thread; a
+  // kernel of our own splitting the outputs over the threads took 0.044-0.048 ms).
+  // The choice depends on the shape alone, so it is the same at every call of a shape.
+  const int threads = omp_get_max_threads();
+  const bool serial = threads > 1 && M >= kSerialGemmMinRows && M * N * K < kSerialGemmWork;
+  if (serial) omp_set_num_threads(1);
   const dnnl_status_t st = dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A,
                                       lda, B, ldb, beta, C, ldc);
+  if (serial) omp_set_num_threads(threads);  // before any throw below
   if (st != dnnl_success)
     throw std::runtime_error("gemm: dnnl_sgemm failed with status " + std::to_string(st) +
                              " for M=" + std::to_string(M) + " N=" + std::to_string(N) +

@@ -3,7 +3,9 @@
 // C (M, N) = alpha * op(A) op(B) + beta * C, with op(A) (M, K) and op(B) (K, N); lda, ldb, ldc
 // are row strides (elements between consecutive rows of the stored matrix).
 //  - float: oneDNN's dnnl_sgemm (JIT-compiled per new shape on first use; threads are
-//    OpenMP's). Throws std::runtime_error if oneDNN reports an error.
+//    OpenMP's). Products of at least kSerialGemmMinRows rows and fewer than kSerialGemmWork
+//    multiply-adds run on the calling thread alone (gemm.cc says why); the thread setting is
+//    restored before the call returns. Throws std::runtime_error if oneDNN reports an error.
 //  - double: a cache-blocked loop nest in a fixed summation order (used for gradient checks;
 //    single-threaded, bitwise independent of the thread count).
 #pragma once
@@ -12,6 +14,9 @@
 #include <vector>
 
 namespace symflow::ad {
+
+inline constexpr int64_t kSerialGemmMinRows = 8;
+inline constexpr int64_t kSerialGemmWork = int64_t(1) << 21;  // M * N * K
 
 template <class T>
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, T alpha, const T* A,

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <string>
 #include <vector>
 
 #include "autodiff/gemm.h"
@@ -51,6 +52,61 @@ TEST(Gemm, FloatSgemmMatchesDoubleReferenceForAllTransposes) {
                    Cd.data(), N);
       for (int64_t e = 0; e < M * N; ++e) ASSERT_NEAR(Cd[e], ref[e], 1e-12);
     }
+}
+
+// The rule of gemm.h: products of at least kSerialGemmMinRows rows and fewer than
+// kSerialGemmWork multiply-adds run on the calling thread, so they give the same bits at any
+// thread count; every shape matches the double reference (alpha and beta too), and the caller's
+// thread setting is the same after the call.
+TEST(Gemm, SmallProductsGiveTheSameBitsAtAnyThreadCountAndKeepTheThreadSetting) {
+  struct Case {
+    int64_t M, N, K;
+    bool trans_b, same_bits;
+  };
+  const Case cases[] = {{19, 128, 128, true, true},    // the transformer's batch-1 products
+                        {1, 512, 512, true, false},    // batch-1 MLP layer: both threads
+                        {3, 37, 74, false, false},     // few rows: both threads
+                        {8, 37, 74, false, true},      // the fewest rows that run serially
+                        {256, 256, 64, true, false}};  // at the work limit: oneDNN, 2 threads
+  static_assert(256 * 256 * 64 >= kSerialGemmWork);
+  const int before = omp_get_max_threads();
+  for (const Case& c : cases) {
+    const std::string what = std::to_string(c.M) + "x" + std::to_string(c.N) + "x" +
+                             std::to_string(c.K) + (c.trans_b ? " Bt" : " B");
+    Tensor<double> A({c.M, c.K}), B(c.trans_b ? Shape{c.N, c.K} : Shape{c.K, c.N}), C0({c.M, c.N});
+    randomize(A, 4);
+    randomize(B, 5);
+    randomize(C0, 6);
+    std::vector<float> Af(A.numel()), Bf(B.numel()), C0f(C0.numel());
+    for (int64_t e = 0; e < A.numel(); ++e) Af[e] = float(A[e]);
+    for (int64_t e = 0; e < B.numel(); ++e) Bf[e] = float(B[e]);
+    for (int64_t e = 0; e < C0.numel(); ++e) C0f[e] = float(C0[e]);
+    const int64_t ldb = c.trans_b ? c.K : c.N;
+    std::vector<double> ref(c.M * c.N);
+    for (int64_t i = 0; i < c.M; ++i)
+      for (int64_t j = 0; j < c.N; ++j) {
+        double s = 0;
+        for (int64_t p = 0; p < c.K; ++p)
+          s += A[i * c.K + p] * (c.trans_b ? B[j * c.K + p] : B[p * c.N + j]);
+        ref[i * c.N + j] = 0.5 * s + 2.0 * C0[i * c.N + j];
+      }
+    std::vector<float> C1 = C0f, C2 = C0f;
+    omp_set_num_threads(1);
+    gemm<float>(false, c.trans_b, c.M, c.N, c.K, 0.5f, Af.data(), c.K, Bf.data(), ldb, 2.f,
+                C1.data(), c.N);
+    EXPECT_EQ(omp_get_max_threads(), 1) << what;
+    omp_set_num_threads(2);
+    gemm<float>(false, c.trans_b, c.M, c.N, c.K, 0.5f, Af.data(), c.K, Bf.data(), ldb, 2.f,
+                C2.data(), c.N);
+    EXPECT_EQ(omp_get_max_threads(), 2) << what;
+    EXPECT_LT(max_rel_diff(C1.data(), ref.data(), c.M * c.N), 1e-5) << what;
+    EXPECT_LT(max_rel_diff(C2.data(), ref.data(), c.M * c.N), 1e-5) << what;
+    if (c.same_bits) {
+      EXPECT_EQ(std::memcmp(C1.data(), C2.data(), C1.size() * sizeof(float)), 0)
+          << what << " differs between 1 and 2 threads";
+    }
+  }
+  omp_set_num_threads(before);
 }
 
 // Runs the same recording on a float and a double tape from the same double inputs and compares
