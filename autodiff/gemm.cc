@@ -46,7 +46,7 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
   // over two threads costs more than it saves (the transformer's batch-1 velocity, 19-row
   // products of width 128 to 512: 10-step sample 5.8-6.9 ms on two threads, 4.2-5.2 ms with
   // this rule). Matrix-vector products (fewer rows) are bound by reading the weights and keep
-  // every thread (the MLP's batch-1 velocity: 0.035-0.044 ms, 0.045-0.050 ms on one thread; a
+  // every thread (the MLP's batch-1 velocity: 0.035-0.044 ms, 0.042-0.050 ms on one thread; a
   // kernel of our own splitting the outputs over the threads took 0.044-0.048 ms).
   // The choice depends on the shape alone, so it is the same at every call of a shape.
   const int threads = omp_get_max_threads();
