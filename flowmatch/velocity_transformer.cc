@@ -18,6 +18,7 @@
 // projection: W [x, 0, e_type, 0] + b = W_obs x + (W e_type + b), i.e. one Linear per token type
 // plus a learned type embedding, so nothing is lost by zero-padding (only a few multiply-adds).
 #include <algorithm>
+#include <array>
 #include <stdexcept>
 #include <string>
 
@@ -56,11 +57,14 @@ TokenLayout make_layout(const TrainConfig& c, int obs_size, int chunk_size) {
 ad::Var<float> one_hot_block(ad::Tape<float>& tape, int64_t B, int64_t n, int64_t width,
                              int64_t hot) {
   if (hot < 0) return tape.full(ad::Shape{B, n, width}, 0.0f);
-  std::vector<ad::Var<float>> parts;
-  if (hot > 0) parts.push_back(tape.full(ad::Shape{B, n, hot}, 0.0f));
-  parts.push_back(tape.full(ad::Shape{B, n, 1}, 1.0f));
-  if (width - hot - 1 > 0) parts.push_back(tape.full(ad::Shape{B, n, width - hot - 1}, 0.0f));
-  return parts.size() == 1 ? parts[0] : ad::concat(std::span<const ad::Var<float>>(parts), 2);
+  // A fixed array, not a vector: a batch-1 control step allocates nothing (policy_alloc_test).
+  std::array<ad::Var<float>, 3> parts;
+  size_t count = 0;
+  if (hot > 0) parts[count++] = tape.full(ad::Shape{B, n, hot}, 0.0f);
+  parts[count++] = tape.full(ad::Shape{B, n, 1}, 1.0f);
+  if (width - hot - 1 > 0) parts[count++] = tape.full(ad::Shape{B, n, width - hot - 1}, 0.0f);
+  return count == 1 ? parts[0]
+                    : ad::concat(std::span<const ad::Var<float>>(parts.data(), count), 2);
 }
 
 // obs (B, H d_obs), a (B, T_p d_act), emb (B, E) -> tokens (B, N, D) in the layout above.

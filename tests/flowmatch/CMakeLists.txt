@@ -21,3 +21,8 @@ symflow_test(flowmatch_data_parallel_test SOURCES data_parallel_test.cc LIBS flo
 # The mirrored-noise twins: a closed-loop equivariance test (2 evaluation threads: tsan too).
 symflow_test(flowmatch_twin_eval_test SOURCES twin_eval_test.cc LIBS flowmatch TIMEOUT 120
              LABELS threads)
+if(NOT SYMFLOW_SANITIZE)
+  # Replaces malloc and operator new with counting wrappers (tests/support/counting_allocator.h),
+  # which would take the sanitizer allocator's place; it runs in the normal build only.
+  symflow_test(flowmatch_policy_alloc_test SOURCES policy_alloc_test.cc LIBS flowmatch TIMEOUT 60)
+endif()
