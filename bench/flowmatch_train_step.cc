@@ -28,6 +28,8 @@
 
 #include "bench/gemm_replay.h"
 #include "bench/synthetic_demos.h"
+#include "common/rng.h"
+#include "flowmatch/policy.h"
 #include "flowmatch/trainer.h"
 
 namespace fm = symflow::fm;
@@ -160,6 +162,37 @@ int main(int argc, char** argv) {
     const size_t b = is_transformer(*chosen[k]) ? tf_base : mlp_base;
     std::printf("| %s | %.2f | %.2f | %.2f | %.2f | %.2f |\n", chosen[k]->label, median(ms[k]),
                 ratio(ms, k, b), ratio(ms, k, mlp_base), median(cpu[k]), ratio(cpu, k, b));
+  }
+  // Batch-1 sampling, what a robot runs at control rate: Policy::sample of one chunk (10 Euler
+  // steps, the preset's integrator) from a fixed observation history and noise, median of 5
+  // rounds of 40 samples after 5 untimed ones.
+  std::printf(
+      "\nbatch-1 sample (%d %s steps), %d threads, median of 5 rounds of 40 samples\n"
+      "| method | ms/sample | relative to its baseline |\n| --- | --- | --- |\n",
+      trainers[0]->model().config.integration_steps,
+      fm::integrator_name(trainers[0]->model().config.integrator), threads);
+  std::vector<double> sample_ms(n);
+  for (size_t k = 0; k < n; ++k) {
+    fm::Policy policy(trainers[k]->ema_model());
+    const fm::PolicyModel& m = policy.model();
+    std::vector<float> hist(size_t(m.obs_size()), 0.25f), a0(size_t(m.chunk_size())),
+        chunk(size_t(m.chunk_size()));
+    symflow::Rng rng(7);
+    for (float& v : a0) v = float(symflow::standard_normal(rng));
+    for (int i = 0; i < 5; ++i) policy.sample(hist.data(), a0.data(), chunk.data(), 1);
+    std::vector<double> per;
+    for (int r = 0; r < 5; ++r) {
+      auto t0 = std::chrono::steady_clock::now();
+      for (int i = 0; i < 40; ++i) policy.sample(hist.data(), a0.data(), chunk.data(), 1);
+      per.push_back(1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+                              .count() / 40);
+    }
+    sample_ms[k] = median(per);
+  }
+  for (size_t k = 0; k < n; ++k) {
+    const size_t b = is_transformer(*chosen[k]) ? tf_base : mlp_base;
+    std::printf("| %s | %.3f | %.2f |\n", chosen[k]->label, sample_ms[k],
+                sample_ms[k] / sample_ms[b]);
   }
   if (!gemm_floor) return 0;
 
