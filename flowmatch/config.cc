@@ -57,11 +57,15 @@ nlohmann::json pusht_recipe(const std::string& budget) {
   if (budget == "quick")
     return {{"width", 512}, {"depth", 4}, {"steps", 20000}, {"batch_size", 256},
             {"equivnet_arch", "emlp"}};
-  // The quick recipe trained three times as long (exactly the measured run, docs/pusht.md).
+  // The quick recipe trained ten times as long and sampled with 20 Euler steps (exactly the
+  // measured run, docs/pusht.md: success 179/200 in e and 182/200 in g_r against 76 and 71 of
+  // 200 for 60000 steps sampled with 10; 20 minutes of training on 2 cores).
   if (budget == "paper")
-    return {{"width", 512},      {"depth", 4},           {"time_dim", 32},
-            {"steps", 60000},    {"batch_size", 256},    {"equivnet_arch", "emlp"},
-            {"val_every", 5000}, {"checkpoint_every", 10000}};
+    return {{"width", 512},       {"depth", 4},
+            {"time_dim", 32},     {"steps", 200000},
+            {"batch_size", 256},  {"equivnet_arch", "emlp"},
+            {"val_every", 10000}, {"checkpoint_every", 10000},
+            {"integration_steps", 20}};
   return nlohmann::json::object();
 }
 

@@ -123,7 +123,8 @@ struct TrainConfig {
 };
 
 // The Push-T recipe's fields on top of a budget's preset (docs/pusht.md): a 4 x 512 MLP, batch
-// 256, 20000 (quick) or 60000 (paper) steps, equivnet as the equivariant MLP; empty for smoke.
+// 256, 20000 (quick) or 200000 (paper, sampled with 20 Euler steps) steps, equivnet as the
+// equivariant MLP; empty for smoke.
 nlohmann::json pusht_recipe(const std::string& budget);
 
 // The network of a task's preset: "transformer" (the paper's networks) for every task but
