@@ -19,13 +19,9 @@ namespace fm = symflow::fm;
 namespace {
 
 TEST(PolicyAllocation, CounterSeesAllocations) {
-  auto [all, own] = allocations_during([] {
-    std::vector<float> v(1000);
-    v[0] = 1.f;
-    ::testing::Test::RecordProperty("probe", int(v[0]));
-  });
-  EXPECT_GE(all, 1);
-  EXPECT_GE(own, 1);
+  auto [all, own] = probe_allocations();
+  EXPECT_GE(all, 2);  // the compiler may elide one new/delete pair
+  EXPECT_EQ(own, all);
 }
 
 TEST(PolicyAllocation, BatchOneControlStepsAllocateNothingAfterTheFirstChunks) {

@@ -69,14 +69,8 @@ struct Step {
   }
 };
 
-
 TEST(TrainingStep, CounterSeesAllocations) {
-  auto [all, own] = allocations_during([] {
-    void* volatile p = std::malloc(64);
-    std::free(p);
-    auto* q = new std::vector<int>(100);
-    delete q;
-  });
+  auto [all, own] = probe_allocations();
   EXPECT_GE(all, 2);  // the compiler may elide one new/delete pair
   EXPECT_EQ(own, all);
 }

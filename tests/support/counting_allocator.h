@@ -15,6 +15,7 @@
 #include <cstring>
 #include <new>
 #include <utility>
+#include <vector>
 
 extern "C" {
 void* __libc_malloc(size_t);
@@ -141,4 +142,17 @@ std::pair<long, long> allocations_during(F&& f) {
   f();
   const long all = g_allocs.load() - a0, runtime = g_runtime_allocs.load() - r0;
   return {all, all - runtime};
+}
+
+// A probe of the counter itself, for each binary that includes this header: a malloc/free and a
+// new/delete made by the caller's code. Returns allocations_during's {all, own}: every one of
+// them must be seen (all >= 2; the compiler may elide one new/delete pair) and counted as the
+// caller's own (own == all).
+inline std::pair<long, long> probe_allocations() {
+  return allocations_during([] {
+    void* volatile p = std::malloc(64);
+    std::free(p);
+    auto* q = new std::vector<int>(100);
+    delete q;
+  });
 }
