@@ -21,13 +21,6 @@ std::string vec3(double x, double y, double z) { return num(x) + " " + num(y) + 
 // Explicit inertial of a capsule-like link along +x of length len, radius r, mass m: the
 // compiler then never diagonalises a sum of geom inertias (whose eigenvector signs could break
 // the exact mirror image).
-std::string link_inertial(double len, double r, double m) {
-  const double ixx = 0.5 * m * r * r;
-  const double iyy = m * (len * len / 12.0 + r * r / 4.0);
-  return "<inertial pos=\"" + vec3(0.5 * len, 0, 0) + "\" mass=\"" + num(m) + "\" diaginertia=\"" +
-         vec3(ixx, iyy, iyy) + "\"/>";
-}
-
 std::string hinge(const std::string& name, double ax, double ay, double az, double lo, double hi,
                   double damping) {
   return "<joint name=\"" + name + "\" type=\"hinge\" axis=\"" + vec3(ax, ay, az) +
@@ -35,57 +28,98 @@ std::string hinge(const std::string& name, double ax, double ay, double az, doub
          "\" armature=\"0.05\"/>";
 }
 
-// One arm: s = +1 for the left arm, -1 for the right. Offsets along the link x axis are the
-// TIAGo link lengths 0.125, 0.0895, 0.222, 0.162, 0.15, 0.077 (m).
+// One link of the left arm as published (MuJoCo Menagerie pal_tiago_dual/tiago_dual.xml, arm
+// left 1..7): the body's frame in its parent's (position, quaternion w x y z; the joint turns
+// about the body's z axis), its centre of mass and principal inertia in the body frame, its mass.
+struct ArmLink {
+  double pos[3], quat[4], ipos[3], inertia[3], mass;
+};
+constexpr ArmLink kLeftArm[7] = {
+    // arm_1 in the torso lift link: the shoulder, 0.19 m to the side and 0.171 m down.
+    {{0.02556, 0.19, -0.171}, {0, 1, 1, 0}, {0.061191, -0.022397, 0.012835},
+     {0.00510233, 0.00510233, 0.00510233}, 1.56343},
+    {{0.125, -0.0195, 0.031}, {1, 1, 0, 0}, {0.030432, 0.000229, 0.005942},
+     {0.00437039, 0.00432895, 0.00178367}, 1.8004},
+    {{0.0895, 0, -0.0015}, {0.5, 0.5, 0.5, 0.5}, {0.007418, -0.004361, 0.134194},
+     {0.0199798, 0.0197147, 0.00264646}, 1.8},
+    {{-0.02, -0.027, 0.222}, {0.5, 0.5, -0.5, 0.5}, {0.095658, -0.014666, -0.018133},
+     {0.002040, 0.008424, 0.008686}, 1.4327},
+    {{0.162, -0.02, -0.027}, {1, 0, -1, 0}, {0.001078, -0.000151, 0.077173},
+     {0.00614362, 0.00564, 0.001797}, 1.65582},
+    {{0, 0, -0.15}, {0.5, -0.5, -0.5, -0.5}, {-0.000153, -0.003122, 0.000183},
+     {0.000215, 0.000174828, 0.000169172}, 0.370063},
+    // arm_7 (wrist and gripper body together, as published).
+    {{0, 0, 0}, {0.5, 0.5, 0.5, 0.5}, {0.000156301, 0.000155213, -0.07437},
+     {0.00313273, 0.00277743, 0.000778245}, 1.13701},
+};
+// The gripper's frame in arm_7 (published: 0.076575 m along -z). Our hand frame sits there with
+// its x axis (the approach) along arm_7's -z and its y axis (the fingers' travel) along the
+// published fingers' slide axis, arm_7's -y: the half turn about (1, 0, -1) / sqrt(2).
+constexpr double kGripperPos[3] = {0, 0, -0.076575};
+constexpr double kHandQuat[4] = {0, 1, 0, -1};
+// Collision capsule radius of each link (ours: the published meshes are not used).
+constexpr double kLinkRadius[7] = {0.05, 0.045, 0.04, 0.04, 0.035, 0.03, 0.03};
+constexpr double kLinkDamping[7] = {15, 15, 10, 10, 3, 3, 3};
+
+// Mirror images for side s (+1 left, -1 right): a position or a polar vector (x, s y, z); a
+// quaternion (w, s x, y, s z) (the frame M R M); a hinge axis -M a of the left's z axis.
+std::string side_pos(const double* p, int s) { return vec3(p[0], s * p[1], p[2]); }
+std::string side_quat(const double* q, int s) {
+  return num(q[0]) + " " + num(s * q[1]) + " " + num(q[2]) + " " + num(s * q[3]);
+}
+
+// The hand in its own frame (x approach, y the fingers' travel): palm, two fingers sliding
+// along y, and the tool centre between them at mid finger length, 0.085 m ahead of the frame.
+std::string hand_xml(int s, const std::string& p) {
+  std::string out;
+  out += "<body name=\"" + p + "hand\" pos=\"" + side_pos(kGripperPos, s) + "\" quat=\"" +
+         side_quat(kHandQuat, s) + "\">";
+  out += "<inertial pos=\"0.03 0 0\" mass=\"0.05\" diaginertia=\"2e-5 2e-5 2e-5\"/>";
+  out +=
+      "<geom type=\"box\" pos=\"0.03 0 0\" size=\"0.02 0.024 0.025\" rgba=\"0.3 0.3 0.3 1\" "
+      "class=\"finger\"/>";
+  for (int f = 0; f < 2; ++f) {
+    const int side = (f == 0 ? 1 : -1) * s;  // finger a on the outer (+y left) side
+    out += "<body name=\"" + p + (f == 0 ? "fa" : "fb") + "\" pos=\"" +
+           vec3(0.085, side * kFingerHalfThick, 0) + "\">";
+    out += "<joint name=\"" + p + (f == 0 ? "fa" : "fb") + "\" type=\"slide\" axis=\"" +
+           vec3(0, side, 0) + "\" limited=\"true\" range=\"0 " + num(kFingerMax) +
+           "\" damping=\"3\" armature=\"0.01\"/>";
+    out += "<inertial pos=\"0 0 0\" mass=\"0.05\" diaginertia=\"1e-5 1e-5 1e-5\"/>";
+    out += "<geom type=\"box\" size=\"" +
+           vec3(kFingertipAhead, kFingerHalfThick, kFingerHalfWidth) +
+           "\" rgba=\"0.15 0.15 0.15 1\" class=\"finger\"/>";
+    out += "</body>";
+  }
+  out += "<site name=\"" + p + "tcp\" pos=\"0.085 0 0\" size=\"0.012\" rgba=\"1 1 0 0.6\"/>";
+  out += "</body>";
+  return out;
+}
+
+// One arm: s = +1 for the left arm, -1 for the right, which is the left's mirror image (not
+// the published right arm, whose offsets, ranges and masses differ slightly from the left's).
+// Each link's capsule runs from its joint to the next joint (the published meshes are not used).
 std::string arm_xml(int s) {
   const std::string p = s > 0 ? "l_" : "r_";
   const std::string rgba = s > 0 ? "0.25 0.45 0.85 1" : "0.85 0.35 0.25 1";
-  const double len[7] = {0.125, 0.0895, 0.222, 0.162, 0.15, 0.077, 0.0};
-  const double rad[7] = {0.045, 0.04, 0.04, 0.035, 0.022, 0.022, 0.022};
-  const double mass[7] = {1.2, 1.0, 1.2, 0.8, 0.6, 0.4, 0.4};
-  const double damp[7] = {15, 15, 10, 10, 3, 3, 3};
-  // Axis of joint k in the left arm: z, y, x, y, x, y, x. Right arm: -M a.
-  const char axis[7] = {'z', 'y', 'x', 'y', 'x', 'y', 'x'};
   std::string out;
-  // Shoulder in the torso frame.
-  out += "<body name=\"" + p + "link1\" pos=\"" + vec3(0.05, s * kShoulderY, 0.6) + "\">";
   for (int k = 0; k < 7; ++k) {
-    if (k > 0)
-      out += "<body name=\"" + p + "link" + std::to_string(k + 1) + "\" pos=\"" +
-             vec3(len[k - 1], 0, 0) + "\">";
-    double ax = 0, ay = 0, az = 0;
-    if (axis[k] == 'x') ax = s;
-    if (axis[k] == 'y') ay = 1;
-    if (axis[k] == 'z') az = s;
-    out += hinge(p + "j" + std::to_string(k + 1), ax, ay, az, kArmLo[k], kArmHi[k], damp[k]);
-    if (k < 6) {
-      out += link_inertial(len[k], rad[k], mass[k]);
-      out += "<geom type=\"capsule\" fromto=\"0 0 0 " + vec3(len[k], 0, 0) + "\" size=\"" +
-             num(rad[k]) + "\" rgba=\"" + rgba + "\" class=\"robot\"/>";
-    } else {
-      // Wrist and palm; the fingers slide along the tool y axis; the tool centre sits between
-      // them at mid finger length, 0.085 m ahead of the last joint.
-      out += "<inertial pos=\"0.03 0 0\" mass=\"" + num(mass[k]) +
-             "\" diaginertia=\"0.0004 0.0003 0.0003\"/>";
-      out +=
-          "<geom type=\"box\" pos=\"0.03 0 0\" size=\"0.02 0.024 0.025\" rgba=\"0.3 0.3 0.3 1\" "
-          "class=\"finger\"/>";
-      for (int f = 0; f < 2; ++f) {
-        const int side = (f == 0 ? 1 : -1) * s;  // finger a on the outer (+y left) side
-        out += "<body name=\"" + p + (f == 0 ? "fa" : "fb") + "\" pos=\"" +
-               vec3(0.085, side * kFingerHalfThick, 0) + "\">";
-        out += "<joint name=\"" + p + (f == 0 ? "fa" : "fb") + "\" type=\"slide\" axis=\"" +
-               vec3(0, side, 0) + "\" limited=\"true\" range=\"0 " + num(kFingerMax) +
-               "\" damping=\"3\" armature=\"0.01\"/>";
-        out += "<inertial pos=\"0 0 0\" mass=\"0.05\" diaginertia=\"1e-5 1e-5 1e-5\"/>";
-        out += "<geom type=\"box\" size=\"" +
-               vec3(kFingertipAhead, kFingerHalfThick, kFingerHalfWidth) +
-               "\" rgba=\"0.15 0.15 0.15 1\" class=\"finger\"/>";
-        out += "</body>";
-      }
-      out += "<site name=\"" + p + "tcp\" pos=\"0.085 0 0\" size=\"0.012\" rgba=\"1 1 0 0.6\"/>";
-    }
+    const ArmLink& L = kLeftArm[k];
+    out += "<body name=\"" + p + "link" + std::to_string(k + 1) + "\" pos=\"" +
+           side_pos(L.pos, s) + "\" quat=\"" + side_quat(L.quat, s) + "\">";
+    out += hinge(p + "j" + std::to_string(k + 1), 0, 0, s, kArmLo[k], kArmHi[k], kLinkDamping[k]);
+    out += "<inertial pos=\"" + side_pos(L.ipos, s) + "\" mass=\"" + num(L.mass) +
+           "\" diaginertia=\"" + vec3(L.inertia[0], L.inertia[1], L.inertia[2]) + "\"/>";
+    const double* next = k < 6 ? kLeftArm[k + 1].pos : kGripperPos;
+    const bool point = next[0] == 0 && next[1] == 0 && next[2] == 0;
+    if (point)
+      out += "<geom type=\"sphere\" size=\"" + num(kLinkRadius[k]) + "\" rgba=\"" + rgba +
+             "\" class=\"robot\"/>";
+    else
+      out += "<geom type=\"capsule\" fromto=\"0 0 0 " + side_pos(next, s) + "\" size=\"" +
+             num(kLinkRadius[k]) + "\" rgba=\"" + rgba + "\" class=\"robot\"/>";
   }
+  out += hand_xml(s, p);
   for (int k = 0; k < 7; ++k) out += "</body>";
   return out;
 }
@@ -103,15 +137,21 @@ std::string robot_body_xml() {
   // contact is needed (or wanted: the drive is modelled by the controller, see controller.h).
   out += "<geom type=\"cylinder\" pos=\"0 0 0.2\" size=\"" + num(kBaseRadius) +
          " 0.15\" rgba=\"0.35 0.35 0.4 1\" class=\"robot\"/>";
-  out += "<body name=\"torso\" pos=\"-0.05 0 0.35\">";
+  // The torso's fixed column (published box 0.18 x 0.2 x 0.55 m, 6.2 cm behind the base centre).
+  out +=
+      "<geom type=\"box\" pos=\"-0.062 0 0.5462\" size=\"0.09 0.1 0.275\" "
+      "rgba=\"0.8 0.8 0.8 1\" class=\"robot\"/>";
+  // The torso lift link as published: 0.8662 m above the base at lift 0, travel 0..0.35 m; the
+  // shoulders hang 0.171 m below it. A box around the shoulder block and a sphere for the head.
+  out += "<body name=\"torso\" pos=\"-0.062 0 0.8662\">";
   out += "<joint name=\"lift\" type=\"slide\" axis=\"0 0 1\" limited=\"true\" range=\"0 " +
          num(kLiftMax) + "\" damping=\"300\"/>";
-  out += "<inertial pos=\"0 0 0.3\" mass=\"12\" diaginertia=\"0.45 0.4 0.15\"/>";
+  out += "<inertial pos=\"0.04 0 -0.19\" mass=\"7.338946\" diaginertia=\"0.229 0.245 0.092\"/>";
   out +=
-      "<geom type=\"box\" pos=\"0 0 0.3\" size=\"0.1 0.14 0.3\" rgba=\"0.8 0.8 0.8 1\" "
+      "<geom type=\"box\" pos=\"0.02 0 -0.12\" size=\"0.1 0.14 0.12\" rgba=\"0.8 0.8 0.8 1\" "
       "class=\"robot\"/>";
   out +=
-      "<geom type=\"sphere\" pos=\"0.02 0 0.72\" size=\"0.1\" rgba=\"0.8 0.8 0.8 1\" "
+      "<geom type=\"sphere\" pos=\"0.16 0 0.12\" size=\"0.1\" rgba=\"0.8 0.8 0.8 1\" "
       "class=\"robot\"/>";
   out += arm_xml(+1);
   out += arm_xml(-1);

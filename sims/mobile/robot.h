@@ -44,9 +44,10 @@ inline constexpr double kFingerHalfThick = 0.012;  // finger half extent along t
 inline constexpr double kHandHalfThick = 2 * kFingerHalfThick;
 
 // Arm joint limits (rad), TIAGo-like; equal for both arms.
-inline constexpr std::array<double, 7> kArmLo = {-1.178, -1.178, -0.785, -0.393,
-                                                 -2.094, -1.414, -2.094};
-inline constexpr std::array<double, 7> kArmHi = {1.571, 1.571, 3.927, 2.356, 2.094, 1.414, 2.094};
+inline constexpr std::array<double, 7> kArmLo = {-1.1781, -1.1781, -0.785398, -0.392699,
+                                                 -2.0944, -1.41372, -2.0944};
+inline constexpr std::array<double, 7> kArmHi = {1.5708, 1.5708, 3.92699, 2.35619,
+                                                 2.0944, 1.41372, 2.0944};
 
 // Site names of the two tool centres.
 inline const char* tcp_site_name(int hand) { return hand == 0 ? "l_tcp" : "r_tcp"; }
