@@ -130,8 +130,14 @@ void WholeBodyController::linearize_hands(double dt, Step& s) {
         J(6 * h + 3 + r, k) = opt_.rot_weight * jr[r * m_->nv + ik_joint(k)];
       }
     const double* sh = kin_->xpos + 3 * shoulder_[h];
-    const double dist = std::hypot(target_[h].pos[0] - sh[0], target_[h].pos[1] - sh[1]);
-    s.reach_excess = std::max({s.reach_excess, dist - opt_.reach_far, opt_.reach_near - dist});
+    const double dx = target_[h].pos[0] - sh[0], dy = target_[h].pos[1] - sh[1];
+    const double dist = std::hypot(dx, dy);
+    // How far the target lies across the body from its shoulder (base frame, sideways).
+    const double yaw = q_des_[kBaseYaw];
+    const double lateral = -std::sin(yaw) * dx + std::cos(yaw) * dy;
+    const double inward = h == 0 ? -lateral : lateral;
+    s.reach_excess = std::max({s.reach_excess, dist - opt_.reach_far, opt_.reach_near - dist,
+                               inward - opt_.reach_inward});
     const double* xp = kin_->site_xpos + 3 * site_[h];
     const double* xr = kin_->site_xmat + 9 * site_[h];
     double ep[3] = {target_[h].pos[0] - xp[0], target_[h].pos[1] - xp[1],

@@ -33,12 +33,14 @@ namespace symflow::sims::mobile {
 inline constexpr int kIkJoints = 18;  // base x, y, yaw, lift, left arm 7, right arm 7
 inline constexpr int kActionDim = 20;
 
-// Nominal arm postures. Forward: upper arm 69 degrees down and rolled half a turn, so the elbow
-// bends upward and the hand points forward horizontally at table height (tool z down). Down:
-// upper arm slightly raised, elbow bent down, hand pointing straight down (tool z forward).
-inline constexpr std::array<double, 7> kNominalArmForward = {0.0, 1.2, 3.14159265358979, 1.2, 0.0,
-                                                             0.0, 0.0};
-inline constexpr std::array<double, 7> kNominalArmDown = {0.0, -0.3, 0.0, 1.9, 0.0, 0.0, 0.0};
+// Nominal arm postures of the published TIAGo++ arm (found with this controller's own IK, base
+// fixed, lift held). Forward: tool centre 0.6 m ahead, 0.25 m to the side, 0.8 m up at lift 0.25,
+// pointing forward (tool z down), every joint at least 0.56 rad from its limits. Down: 0.45 m
+// ahead, 0.2 m to the side, 0.95 m up at lift 0.35, pointing down (tool z forward), 0.30 rad.
+inline constexpr std::array<double, 7> kNominalArmForward = {0.755, 0.674, 1.377, 1.793,
+                                                             1.190, 0.852, 1.183};
+inline constexpr std::array<double, 7> kNominalArmDown = {0.929, -0.813, 1.977, 1.811,
+                                                          0.793, -1.119, 0.800};
 
 struct ControllerOptions {
   double damping = 1e-4;           // λ² on every joint
@@ -48,7 +50,9 @@ struct ControllerOptions {
   // The arms' comfortable reach: while both targets lie horizontally between reach_near and
   // reach_far (m) from their shoulders the base stays; beyond the band by reach_blend or more
   // it takes part at base_cost (smoothly in between).
-  double reach_near = 0.40, reach_far = 0.6, reach_blend = 0.05;
+  // A target more than reach_inward (m) across the body from its shoulder (sideways, in the
+  // base frame) is outside the band too: the base then turns towards it.
+  double reach_near = 0.40, reach_far = 0.6, reach_blend = 0.05, reach_inward = 0.25;
   double rot_weight = 0.3;         // weight of the orientation rows (m per rad)
   double posture_gain = 0.5;       // β: posture error corrected per second, in the null space
   double max_lin_speed = 0.6;      // tool-centre target speed cap (m/s)
@@ -61,7 +65,7 @@ struct ControllerOptions {
   double max_finger_speed = 0.12;  // finger target speed (m/s)
   // Nominal posture of the posture term (equal for both arms, so mirror-invariant) and lift.
   std::array<double, 7> nominal_arm = kNominalArmForward;
-  double nominal_lift = 0.12;
+  double nominal_lift = 0.25;
 };
 
 // Targets of one hand in the world frame.

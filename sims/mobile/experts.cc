@@ -202,7 +202,7 @@ class BoxLiftExpert : public ScriptedExpert {
  protected:
   void seeded() override {
     clearance_ = U(0.05, 0.08), dz_ = U(-0.03, 0.0), along_ = U(-0.015, 0.015);
-    depth_ = U(0.018, 0.024), lift_ = U(0.21, 0.26);
+    depth_ = U(0.035, 0.045), lift_ = U(0.21, 0.26);
     for (double& s : speed_) s = U(0.85, 1.2);
   }
   bool replan(int phase) const override { return phase >= 1 && phase <= 2; }

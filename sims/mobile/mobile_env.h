@@ -35,9 +35,11 @@ namespace symflow::sims::mobile {
 
 inline constexpr int kHandObs = 10;
 inline constexpr int kSubsteps = 50;
-// Home pose at reset: hands raised and drawn in (tool centres near (0.53, +-0.19, 1.06) m).
-inline constexpr double kHomeLift = 0.2;
-inline constexpr std::array<double, 7> kHomeArm = {0.0, 1.5, 3.14159265358979, 2.3, 0.0, -0.8, 0.0};
+// Home pose at reset: tool centres at (0.52, +-0.36, 0.95) m in the base frame, pointing forward
+// (tool z down), 18 cm above can_in_bowl's can tops; every joint at least 0.31 rad from a limit.
+inline constexpr double kHomeLift = 0.25;
+inline constexpr std::array<double, 7> kHomeArm = {0.480, 0.322, 1.239, 2.047,
+                                                   1.758, 0.944, 1.026};
 
 // The robot's start at reset, drawn uniformly per episode in e (g_r: the mirror image of the
 // draw): base position (x in [x_lo, x_hi], y in [-y, y]) and heading ([-yaw, yaw]) in the world,

@@ -8,10 +8,12 @@
 //   13..19 r_j1..r_j7   20 r_fa  21 r_fb   (right arm, then its two fingers)
 //
 // Mirror construction (M = diag(1, -1, 1), the reflection in the sagittal x-z plane): a right
-// body sits at the mirror (x, -y, z) of its left twin; a right hinge axis is -M a (x and z
-// components negated, y kept); a right slide axis is M a. All body frames are unrotated, so a
-// mirrored pose has the same joint values on both arms: the joint-space reflection is the arm
-// swap with base_y and base_yaw negated.
+// body sits at the mirror (x, -y, z) of its left twin with the mirrored orientation M R M
+// (quaternion (w, -x, y, -z)); a right hinge axis is -M a (x and z components negated, y kept);
+// a right slide axis is M a. So a mirrored pose has the same joint values on both arms: the
+// joint-space reflection is the arm swap with base_y and base_yaw negated. The left arm is the
+// published TIAGo++ left arm (MuJoCo Menagerie pal_tiago_dual: link offsets, rotated joint
+// frames, masses and inertias; robot.cc), the right arm its exact mirror image.
 #pragma once
 
 #include <mujoco/mujoco.h>

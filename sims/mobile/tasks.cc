@@ -33,9 +33,9 @@ std::vector<std::string> pose_names(const std::string& p, bool with_rot) {
   return n;
 }
 
-std::string table_xml(double hx, double hy) {
-  return "<body name=\"table\" pos=\"0.8 0 " + num(kTableTop) + "\"><geom type=\"box\" pos=\"0 0 " +
-         num(-0.5 * kTableTop) + "\" size=\"" + vec3(hx, hy, 0.5 * kTableTop) +
+std::string table_xml(double hx, double hy, double top) {
+  return "<body name=\"table\" pos=\"0.8 0 " + num(top) + "\"><geom type=\"box\" pos=\"0 0 " +
+         num(-0.5 * top) + "\" size=\"" + vec3(hx, hy, 0.5 * top) +
          "\" rgba=\"0.55 0.4 0.25 1\"/></body>";
 }
 
@@ -54,7 +54,7 @@ class BoxLiftEnv : public MobileEnv {
     const double ixx = BoxLiftSpec::mass / 3 * (h[1] * h[1] + h[2] * h[2]);
     const double iyy = BoxLiftSpec::mass / 3 * (h[0] * h[0] + h[2] * h[2]);
     const double izz = BoxLiftSpec::mass / 3 * (h[0] * h[0] + h[1] * h[1]);
-    return table_xml(0.32, 0.5) +
+    return table_xml(0.32, 0.5, BoxLiftSpec::table_top) +
            "<body name=\"box\" pos=\"0.6 -0.2 0.82\"><freejoint name=\"box\"/>" +
            "<inertial pos=\"0 0 0\" mass=\"" + num(BoxLiftSpec::mass) + "\" diaginertia=\"" +
            vec3(ixx, iyy, izz) + "\"/><geom type=\"box\" size=\"" + vec3(h[0], h[1], h[2]) +
@@ -63,7 +63,7 @@ class BoxLiftEnv : public MobileEnv {
   ControllerOptions controller_options() const override {
     ControllerOptions o;
     o.nominal_arm = kNominalArmDown;  // the hands press the side faces pointing down
-    o.nominal_lift = 0.25;
+    o.nominal_lift = 0.35;
     return o;
   }
   std::array<double, 7> home_arm() const override { return kNominalArmDown; }
@@ -102,12 +102,12 @@ class BoxLiftEnv : public MobileEnv {
     task_state_[7] = uniform(rng, S::friction_lo, S::friction_hi);
     double* q = data_->qpos + box_q_;
     q[0] = 0.52 + uniform(rng, -0.10, 0.10);
-    q[1] = -0.18 + uniform(rng, -0.08, 0.08);
-    q[2] = kTableTop + task_state_[5] + 5e-4;
+    q[1] = -0.10 + uniform(rng, -0.08, 0.08);
+    q[2] = BoxLiftSpec::table_top + task_state_[5] + 5e-4;
     yaw_quat(uniform(rng, -0.55, 0.55), q + 3);
   }
   void apply_task_state() override {
-    set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
+    set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], BoxLiftSpec::table_top, 0);
     mjModel* m = model_.get();
     const double* h = task_state_.data() + 3;
     const double mass = task_state_[6];
@@ -132,7 +132,7 @@ class BoxLiftEnv : public MobileEnv {
     const double bottom = data_->xpos[3 * box_ + 2] - std::abs(r[6]) * h[0] -
                           std::abs(r[7]) * h[1] - std::abs(r[8]) * h[2];
     double& held = task_state_[2];
-    held = bottom - kTableTop >= BoxLiftSpec::lift_goal ? held + control_dt() : 0.0;
+    held = bottom - BoxLiftSpec::table_top >= BoxLiftSpec::lift_goal ? held + control_dt() : 0.0;
     return held >= BoxLiftSpec::hold_goal - 1e-9;
   }
   double reward() const override { return std::min(1.0, task_state_[2] / BoxLiftSpec::hold_goal); }
@@ -344,7 +344,7 @@ class CanInBowlEnv : public MobileEnv {
   }
   std::string scene_xml() const override {
     using S = CanBowlSpec;
-    std::string s = table_xml(0.3, 0.45);
+    std::string s = table_xml(0.3, 0.45, kTableTop);
     s += "<body name=\"bowl\" pos=\"0.55 0.05 " + num(kTableTop) + "\">";
     s += "<geom type=\"box\" pos=\"0 0 " + num(0.5 * S::bowl_floor) + "\" size=\"" +
          vec3(S::bowl_inner_radius + 0.006, S::bowl_inner_radius + 0.006, 0.5 * S::bowl_floor) +

@@ -19,12 +19,15 @@
 
 namespace symflow::sims::mobile {
 
-inline constexpr double kTableTop = 0.72;  // table height (m)
+inline constexpr double kTableTop = 0.72;  // table height (m) of can_in_bowl
 
 struct BoxLiftSpec {
   // The box of the model before a reset resizes it (half sizes, m; the hands press the +-y
   // faces) and the ranges a reset draws from: width (y) 25-45 cm, depth (x) 25-35 cm, height
   // 16-24 cm, mass 0.5-2 kg, friction coefficient 0.6-1.2 (box against pads and table).
+  // A coffee-table height: TIAGo++'s shoulders (0.695-1.045 m up) cannot hold the hands pointing
+  // down much above a metre, and the boxes are lifted from here by 21-26 cm.
+  static constexpr double table_top = 0.62;
   static constexpr double half[3] = {0.175, 0.125, 0.1};
   static constexpr double half_lo[3] = {0.125, 0.125, 0.08}, half_hi[3] = {0.175, 0.225, 0.12};
   static constexpr double mass = 1.0, mass_lo = 0.5, mass_hi = 2.0;

@@ -229,10 +229,10 @@ TEST(MobileEnv, StartStatesFollowTheDocumentedRanges) {
   };
   const Range ranges[] = {
       {"box_lift", "", -0.45, -0.20, 0.08, 0.25, 0.20, 0.35},
-      {"cabinet_open", "narrow", -0.40, -0.20, 0.05, 0.2, 0.2, 0.2},
-      {"cabinet_open", "wide", -0.70, -0.40, 0.06, 0.2, 0.2, 0.2},
-      {"reach", "narrow", -0.40, -0.25, 0.05, 0.15, 0.2, 0.2},
-      {"reach", "wide", -0.60, -0.30, 0.10, 0.3, 0.2, 0.2},
+      {"cabinet_open", "narrow", -0.40, -0.20, 0.05, 0.2, 0.25, 0.25},
+      {"cabinet_open", "wide", -0.70, -0.40, 0.06, 0.2, 0.25, 0.25},
+      {"reach", "narrow", -0.40, -0.25, 0.05, 0.15, 0.25, 0.25},
+      {"reach", "wide", -0.60, -0.30, 0.10, 0.3, 0.25, 0.25},
       {"can_in_bowl", "", 0.0, 0.0, 0.0, 0.0, 0.15, 0.25},
   };
   for (const Range& r : ranges) {
