@@ -45,7 +45,7 @@ inline constexpr std::array<double, 7> kNominalArmDown = {0.929, -0.813, 1.977, 
 struct ControllerOptions {
   double damping = 1e-4;           // λ² on every joint
   double base_cost = 0.3;          // extra λ² on base x and y (m² per m² of error)
-  double base_yaw_cost = 2.0;      // extra λ² on the base yaw
+  double base_yaw_cost = 0.7;      // extra λ² on the base yaw
   bool base_enabled = true;        // false: base x, y, yaw stay where reset() put them
   // The arms' comfortable reach: while both targets lie horizontally between reach_near and
   // reach_far (m) from their shoulders the base stays; beyond the band by reach_blend or more
