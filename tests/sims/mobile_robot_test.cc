@@ -316,6 +316,50 @@ TEST(MobileController, BaseDrivesAlongItsHeadingOnlyTowardsFarTargets) {
   EXPECT_LT(worst_side, 1e-15);
 }
 
+TEST(MobileController, TargetAcrossTheBodyTurnsTheBaseTowardsIt) {
+  // Both targets within the distance band (0.4-0.6 m from their shoulders), the left one 0.39 m
+  // to the right of the left shoulder: across the body, beyond reach_inward. The base must turn
+  // right (towards it) and not drive; its mirror image turns left by the same angle; with the
+  // cross-body limit switched off the base stays where it is (the check is not vacuous).
+  ModelPtr m = load_model_xml(model_xml(""), "test");
+  std::mt19937_64 rng(3);
+  const std::vector<double> q = near_home(m.get(), rng, 0.0);
+  std::vector<double> qm(q.size());
+  robot_joint_reflection().apply(q.data(), qm.data());
+  HandTarget t[2], tm[2];
+  forward_targets(0.35, 0.2, 0.9, t);
+  t[0].pos[1] = -0.20, t[1].pos[1] = -0.35;
+  for (int h = 0; h < 2; ++h) {
+    const int o = 1 - h;  // the mirrored targets swap hands
+    mirror_point(t[o].pos, tm[h].pos);
+    double rm[9];
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j)
+        rm[3 * i + j] = ((i == 1) != (j == 1) ? -1 : 1) * t[o].rot[3 * i + j];
+    std::copy(rm, rm + 9, tm[h].rot);
+  }
+  auto run = [&](ControllerOptions o, const std::vector<double>& q0, const HandTarget* tt) {
+    WholeBodyController c(m.get(), o);
+    c.reset(q0.data());
+    c.set_targets(tt[0], tt[1]);
+    double ctrl[kRobotJoints];
+    for (int k = 0; k < 1500; ++k) c.update(0.002, ctrl);  // 3 s
+    return std::array<double, 2>{
+        std::hypot(c.q_des()[kBaseX] - q0[kBaseX], c.q_des()[kBaseY] - q0[kBaseY]),
+        c.q_des()[kBaseYaw] - q0[kBaseYaw]};
+  };
+  const auto turned = run({}, q, t);
+  EXPECT_LT(turned[1], -0.05);  // turned right, towards the target
+  const auto mirrored = run({}, qm, tm);
+  EXPECT_NEAR(mirrored[1], -turned[1], 1e-9);
+  EXPECT_NEAR(mirrored[0], turned[0], 1e-9);
+  ControllerOptions off;
+  off.reach_inward = 10;
+  const auto stayed = run(off, q, t);
+  EXPECT_EQ(stayed[0], 0.0);
+  EXPECT_EQ(stayed[1], 0.0);
+}
+
 TEST(MobileController, ResidualErrorWithinReachNeverMovesTheBase) {
   // Targets within comfortable reach whose orientation the arms cannot reach (tool pointing
   // backwards at the hand's position): the pose error stays, and the base must stay too. The
