@@ -5,6 +5,14 @@
 namespace symflow::dist {
 namespace {
 
+class LocalCounter final : public WorkCounter {
+ public:
+  int64_t next() override { return n_++; }
+
+ private:
+  int64_t n_ = 0;
+};
+
 class SerialComm final : public Comm {
  public:
   int rank() const override { return 0; }
@@ -16,6 +24,7 @@ class SerialComm final : public Comm {
   void allreduce_max(int64_t*, int64_t) override {}
   void allreduce_min(int64_t*, int64_t) override {}
   void barrier() override {}
+  std::unique_ptr<WorkCounter> make_counter() override { return std::make_unique<LocalCounter>(); }
   [[noreturn]] void abort(int code) override { std::exit(code); }
 };
 

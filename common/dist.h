@@ -10,10 +10,22 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
 namespace symflow::dist {
+
+// A counter shared by the ranks of a group, for handing out work to whichever rank asks first:
+// next() returns 0, 1, 2, ... over the whole group, each value to exactly one caller, and the
+// other ranks take no part in it (under MPI a passive-target atomic on rank 0's window, which
+// progresses while rank 0 computes). The counter itself is made and freed collectively
+// (Comm::make_counter, the destructor).
+class WorkCounter {
+ public:
+  virtual ~WorkCounter() = default;
+  virtual int64_t next() = 0;
+};
 
 class Comm {
  public:
@@ -32,6 +44,9 @@ class Comm {
   virtual void allreduce_max(int64_t* data, int64_t n) = 0;
   virtual void allreduce_min(int64_t* data, int64_t n) = 0;
   virtual void barrier() = 0;
+  // A new WorkCounter starting at 0. Collective: every rank calls it, in the same order, and
+  // every rank destroys its counter (also collectively) before the group ends.
+  virtual std::unique_ptr<WorkCounter> make_counter() = 0;
   // Ends every process of the group with `code` (a failure that the other ranks cannot see).
   [[noreturn]] virtual void abort(int code) = 0;
 

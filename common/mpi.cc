@@ -30,6 +30,40 @@ void allreduce_in_place(T* data, int64_t n, MPI_Datatype type, MPI_Op op, const 
   }
 }
 
+// One int64 on rank 0 (MPI_Win_allocate: shared memory when the ranks share a machine), read
+// and incremented with MPI_Fetch_and_op inside one lock_all epoch that lasts the counter's life.
+class MpiCounter final : public WorkCounter {
+ public:
+  explicit MpiCounter(int rank) {
+    const MPI_Aint bytes = rank == 0 ? MPI_Aint(sizeof(int64_t)) : 0;
+    check(MPI_Win_allocate(bytes, int(sizeof(int64_t)), MPI_INFO_NULL, MPI_COMM_WORLD, &base_,
+                           &win_),
+          "MPI_Win_allocate (work counter)");
+    if (rank == 0) *base_ = 0;
+    // The initial value is in place on rank 0 before any rank reads it.
+    check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier (work counter)");
+    check(MPI_Win_lock_all(MPI_MODE_NOCHECK, win_), "MPI_Win_lock_all (work counter)");
+  }
+  MpiCounter(const MpiCounter&) = delete;
+  MpiCounter& operator=(const MpiCounter&) = delete;
+  ~MpiCounter() override {
+    MPI_Win_unlock_all(win_);
+    MPI_Win_free(&win_);
+  }
+  int64_t next() override {
+    const int64_t one = 1;
+    int64_t got = -1;
+    check(MPI_Fetch_and_op(&one, &got, MPI_INT64_T, 0, 0, MPI_SUM, win_),
+          "MPI_Fetch_and_op (work counter)");
+    check(MPI_Win_flush(0, win_), "MPI_Win_flush (work counter)");
+    return got;
+  }
+
+ private:
+  MPI_Win win_ = MPI_WIN_NULL;
+  int64_t* base_ = nullptr;
+};
+
 class MpiComm final : public Comm {
  public:
   MpiComm() {
@@ -65,6 +99,9 @@ class MpiComm final : public Comm {
     allreduce_in_place(d, n, MPI_INT64_T, MPI_MIN, "MPI_Allreduce (min)");
   }
   void barrier() override { check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier"); }
+  std::unique_ptr<WorkCounter> make_counter() override {
+    return std::make_unique<MpiCounter>(rank_);
+  }
   [[noreturn]] void abort(int code) override {
     std::fflush(stdout);
     std::fflush(stderr);

@@ -138,6 +138,7 @@ Experiment::Experiment(fs::path out_dir, Budget budget, std::string name, Sweep 
   // first, so that bad train overrides are refused before anything is written.
   const fm::TrainConfig train = train_config(name_);
   fs::create_directories(out_);
+  if (sweep_.pass == Pass::kWork) counter_ = sweep_.comm->make_counter();  // collective
   if (!reporting()) return;
   nlohmann::json cfg = {
       {"experiment", name_}, {"budget", budget_.to_json()}, {"train", fm::to_json(train)}};
@@ -350,11 +351,20 @@ nlohmann::json Experiment::compute_cell(const CellSpec& spec, const fs::path& ce
 
 CellResult Experiment::run_cell(const CellSpec& spec) {
   const std::string name = spec.run_name();
-  const int ranks = sweep_.comm ? sweep_.comm->size() : 1;
-  const int owner = owner_.try_emplace(name, int(owner_.size()) % ranks).first->second;
   CellResult placeholder;
   placeholder.spec = spec;
-  if (sweep_.pass == Pass::kWork && owner != sweep_.comm->rank()) return placeholder;
+  if (sweep_.pass == Pass::kWork) {
+    // The k-th distinct cell is this rank's if the ticket it took is k. A rank takes a ticket
+    // when it has passed the cell of its last one, so a new ticket is never below k: every rank
+    // sees every cell, and each cell is run by exactly one.
+    auto [it, fresh] = mine_.try_emplace(name, false);
+    if (fresh) {
+      const int64_t k = listed_++;
+      if (taken_ < k) taken_ = counter_->next();
+      it->second = taken_ == k;
+    }
+    if (!it->second) return placeholder;
+  }
 
   const fs::path cell_file = out_ / "cells" / (name + ".json");
   fs::path error_file = cell_file;

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <memory>
 #include <set>
 #include <string>
 #include <vector>
@@ -78,8 +79,11 @@ const std::vector<std::string>& experiment_tasks(const std::string& experiment);
 
 // How the cells of an experiment are shared over the ranks of a group (run_experiment()).
 //  - kAll: this process runs every cell and writes every output (a serial run).
-//  - kWork: every rank runs the cells it owns (the k-th distinct cell of the experiment belongs
-//    to rank k mod N) and writes their cell files; tables, figures and logs are not written.
+//  - kWork: every rank runs the cells it takes and writes their cell files; tables, figures and
+//    logs are not written. The distinct cells are handed out in the order the experiment lists
+//    them, each to the first rank that asks for one (a dist::WorkCounter): a rank that finishes
+//    a cell takes the next one no rank has taken, so the ranks stay busy however unequal the
+//    cells' costs (an equivreg training costs twice a baseline one).
 //  - kReport: rank 0 alone reads every cell file and writes the tables, figures, metrics.jsonl
 //    and data.jsonl, in the order the experiment lists its cells.
 // The result of a cell depends on its identity only (task, variant, data, method, seed), so a
@@ -176,7 +180,11 @@ class Experiment {
   std::string name_;
   Sweep sweep_;
   double t0_;
-  std::map<std::string, int> owner_;     // run name -> rank, in the order cells are listed
+  // Work pass: the group's cell counter, whether each listed cell (by run name) is this rank's,
+  // how many distinct cells were listed so far and the index of the last one this rank took.
+  std::unique_ptr<dist::WorkCounter> counter_;
+  std::map<std::string, bool> mine_;
+  int64_t listed_ = 0, taken_ = -1;
   std::set<std::string> logged_data_;    // data sets already in data.jsonl
 };
 

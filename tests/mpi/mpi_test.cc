@@ -5,6 +5,8 @@
 //  - a rank killed mid-sweep ends the job with an error, and the same command resumes from the
 //    cells already done and writes the serial run's table;
 //  - a failing cell is named with its error and run again by the next run of the command;
+//  - the sweep's work counter hands out each value once, and progresses while its owner rank
+//    computes (counter_check.cc);
 //  - `mpirun -np 1 symflow train` is the serial trainer bit for bit; 2 ranks follow its loss
 //    curve within float tolerance over 200 steps and two 2-rank runs are bit-identical; a rank
 //    count that does not divide the batch is refused with a message naming it.
@@ -156,7 +158,7 @@ TEST(MpiSweep, TwoRanksWriteTheSerialRunsFiles) {
   ASSERT_EQ(sh(kMpirun + " -np 2 " + reproduce((dir / "mpi").string(), args), dir / "mpi.log"), 0)
       << slurp(dir / "mpi.log");
   const std::string log = slurp(dir / "mpi.log");
-  // Both ranks ran cells: 4 cells, 2 each.
+  // Both ranks ran cells (4 in all, each to the first free rank).
   EXPECT_NE(log.find("sweep over 2 ranks: ran 4 cells, resumed 0"), std::string::npos) << log;
   EXPECT_NE(log.find("[table1 rank 0]"), std::string::npos) << log;
   EXPECT_NE(log.find("[table1 rank 1]"), std::string::npos) << log;
@@ -238,6 +240,16 @@ TEST(MpiSweep, FailedCellIsNamedAndRunAgainNextTime) {
   EXPECT_NE(again.find("ran 1 cells, resumed 3"), std::string::npos) << again;
   EXPECT_FALSE(fs::exists(out / "cells" / (bad + ".error")));
   EXPECT_TRUE(fs::exists(out / "table1.md"));
+}
+
+TEST(MpiCounter, HandsOutEachValueOnceWhileRankZeroComputes) {
+  ASSERT_TRUE(kEnvReady);
+  const fs::path dir = symflow::test::scratch_path("counter");
+  fs::create_directories(dir);
+  const std::string cmd = kMpirun + " -np 2 " + std::string(SYMFLOW_COUNTER_BIN) + " '" +
+                          (dir / "flag").string() + "'";
+  ASSERT_EQ(sh(cmd, dir / "counter.log"), 0) << slurp(dir / "counter.log");
+  EXPECT_NE(slurp(dir / "counter.log").find("work counter ok"), std::string::npos);
 }
 
 TEST(MpiTrain, DataParallelMatchesOneRankAndRepeats) {

@@ -7,7 +7,9 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <barrier>
+#include <deque>
 #include <cstdlib>
 #include <exception>
 #include <functional>
@@ -57,9 +59,29 @@ class ThreadGroup {
     void allreduce_max(int64_t* d, int64_t n) override { reduce(d, n, Op::kMax); }
     void allreduce_min(int64_t* d, int64_t n) override { reduce(d, n, Op::kMin); }
     void barrier() override { g_.sync_.arrive_and_wait(); }
+    // The k-th counter of every rank is the group's k-th shared atomic.
+    std::unique_ptr<dist::WorkCounter> make_counter() override {
+      g_.sync_.arrive_and_wait();
+      std::atomic<int64_t>* shared = nullptr;
+      {
+        std::lock_guard<std::mutex> lock(g_.counters_mutex_);
+        if (size_t(counters_made_) == g_.counters_.size()) g_.counters_.emplace_back(0);
+        shared = &g_.counters_[size_t(counters_made_++)];
+      }
+      g_.sync_.arrive_and_wait();
+      return std::make_unique<Counter>(*shared);
+    }
     [[noreturn]] void abort(int) override { std::abort(); }
 
    private:
+    class Counter final : public dist::WorkCounter {
+     public:
+      explicit Counter(std::atomic<int64_t>& n) : n_(n) {}
+      int64_t next() override { return n_.fetch_add(1); }
+
+     private:
+      std::atomic<int64_t>& n_;
+    };
     enum class Op { kSum, kMax, kMin };
     template <class T>
     void reduce(T* d, int64_t n, Op op) {
@@ -79,11 +101,14 @@ class ThreadGroup {
     }
     ThreadGroup& g_;
     int r_;
+    int counters_made_ = 0;
   };
 
   int n_;
   std::vector<void*> slots_;
   std::barrier<> sync_;
+  std::mutex counters_mutex_;
+  std::deque<std::atomic<int64_t>> counters_;  // deque: the atomics never move
 };
 
 }  // namespace symflow::test
