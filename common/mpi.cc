@@ -30,8 +30,10 @@ void allreduce_in_place(T* data, int64_t n, MPI_Datatype type, MPI_Op op, const 
   }
 }
 
-// One int64 on rank 0 (MPI_Win_allocate: shared memory when the ranks share a machine), read
-// and incremented with MPI_Fetch_and_op inside one lock_all epoch that lasts the counter's life.
+// One int64 on rank 0 (MPI_Win_allocate: shared memory when the ranks share a machine), set and
+// then read-and-incremented only by MPI's atomics (MPI_Fetch_and_op), inside one lock_all epoch
+// that lasts the counter's life. Destroyed during a rank's stack unwinding, the counter waits in
+// MPI_Win_free for the other ranks to end their work pass (each cell is then done by them).
 class MpiCounter final : public WorkCounter {
  public:
   explicit MpiCounter(int rank) {
@@ -39,10 +41,16 @@ class MpiCounter final : public WorkCounter {
     check(MPI_Win_allocate(bytes, int(sizeof(int64_t)), MPI_INFO_NULL, MPI_COMM_WORLD, &base_,
                            &win_),
           "MPI_Win_allocate (work counter)");
-    if (rank == 0) *base_ = 0;
-    // The initial value is in place on rank 0 before any rank reads it.
-    check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier (work counter)");
     check(MPI_Win_lock_all(MPI_MODE_NOCHECK, win_), "MPI_Win_lock_all (work counter)");
+    if (rank == 0) {
+      const int64_t zero = 0;
+      int64_t old = 0;
+      check(MPI_Fetch_and_op(&zero, &old, MPI_INT64_T, 0, 0, MPI_REPLACE, win_),
+            "MPI_Fetch_and_op (work counter)");
+      check(MPI_Win_flush(0, win_), "MPI_Win_flush (work counter)");
+    }
+    // The initial value is in place on rank 0 before any rank takes one.
+    check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier (work counter)");
   }
   MpiCounter(const MpiCounter&) = delete;
   MpiCounter& operator=(const MpiCounter&) = delete;
