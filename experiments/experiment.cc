@@ -359,7 +359,7 @@ CellResult Experiment::run_cell(const CellSpec& spec) {
     // sees every cell, and each cell is run by exactly one.
     auto [it, fresh] = mine_.try_emplace(name, false);
     if (fresh) {
-      const int64_t k = listed_++;
+      const int64_t k = int64_t(mine_.size()) - 1;
       if (taken_ < k) taken_ = counter_->next();
       it->second = taken_ == k;
     }

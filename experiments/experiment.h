@@ -180,11 +180,12 @@ class Experiment {
   std::string name_;
   Sweep sweep_;
   double t0_;
-  // Work pass: the group's cell counter, whether each listed cell (by run name) is this rank's,
-  // how many distinct cells were listed so far and the index of the last one this rank took.
+  // Work pass: the group's cell counter, whether each listed cell (by run name) is this rank's
+  // (its size is the number of distinct cells listed so far) and the index of the last cell
+  // this rank took.
   std::unique_ptr<dist::WorkCounter> counter_;
   std::map<std::string, bool> mine_;
-  int64_t listed_ = 0, taken_ = -1;
+  int64_t taken_ = -1;
   std::set<std::string> logged_data_;    // data sets already in data.jsonl
 };
 
