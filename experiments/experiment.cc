@@ -581,7 +581,8 @@ Table statistics_table(const std::vector<StatGroup>& groups) {
 }
 
 bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, uint64_t seed,
-                           const std::string& prefix, int size, int max_frames) {
+                           const std::string& prefix, const RenderOptions& opt) {
+  const int size = opt.size, max_frames = opt.max_frames;
   fm::Policy policy = fm::Policy::load(run_dir);
   auto env = fm::make_task_env(policy.model().task, policy.model().variant);
   env->reset(seed, config);
@@ -597,8 +598,9 @@ bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, 
     r = env->step(act.data());
     if (r.done || env->steps() % every == 0) frames.push_back(env->render(size, size));
   } while (!r.done);
-  sims::write_gif(prefix + ".gif", frames, 1.0 / (env->control_dt() * every));
-  sims::write_png(prefix + ".png", sims::make_strip(frames, 8));
+  const double fps = opt.fps > 0 ? opt.fps : 1.0 / (env->control_dt() * every);
+  sims::write_gif(prefix + ".gif", frames, fps);
+  sims::write_png(prefix + ".png", sims::make_strip(frames, opt.strip, opt.columns));
   return r.success;
 }
 

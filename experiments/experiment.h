@@ -224,12 +224,23 @@ struct StatGroup {
 // A group whose cells are placeholders (another rank's) is skipped.
 Table statistics_table(const std::vector<StatGroup>& groups);
 
-// Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png, keeping
-// at most `max_frames` evenly spaced frames (software rendering costs tens of ms a frame).
+// How render_policy_rollout() draws: frames of `size` x `size` pixels, at most `max_frames` of
+// the episode's frames kept, evenly spaced (software rendering costs tens of ms a frame); the PNG
+// strip shows `strip` of them, `columns` a row (0: one row); the GIF plays `fps` frames a second
+// (0: the kept frames at the episode's own pace, 1 / (control_dt x the spacing)).
+struct RenderOptions {
+  int size = 192;
+  int max_frames = 60;
+  int strip = 8;
+  int columns = 0;
+  double fps = 0.0;
+};
+
+// Renders one rollout of a trained policy (run folder) to <prefix>.gif and <prefix>.png.
 // The noise generator is seeded with `seed`, mirrored in g_r (Policy::reset's mirror_noise), so
 // the g_r render of a seed is the mirror twin of its e render. Returns whether it succeeded.
 bool render_policy_rollout(const std::string& run_dir, sims::MirrorSide config, uint64_t seed,
-                           const std::string& prefix, int size = 192, int max_frames = 60);
+                           const std::string& prefix, const RenderOptions& opt = {});
 
 // The experiments of the paper; each writes its tables, figures and renders under `out_dir`.
 // `sweep`: how the cells are shared over ranks (run_experiment()); the default runs them all here.

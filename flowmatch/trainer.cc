@@ -334,6 +334,14 @@ double Trainer::step() {
 
 double Trainer::validation_loss() {
   if (!val_windows_ || val_windows_->size() == 0) return -1;
+  // record_loss() sets the last loss parts; they stay the last training step's (the log records
+  // of a validation step used to carry the validation batch's loss as fm_loss and 0 as eq_loss).
+  const double fm = last_fm_, eq = last_eq_;
+  auto restore = [&] {
+    ema_->swap_with_params();
+    last_fm_ = fm;
+    last_eq_ = eq;
+  };
   ema_->swap_with_params();
   double sum = 0;
   const int batches = 4;
@@ -346,11 +354,11 @@ double Trainer::validation_loss() {
       sum += record_loss(b, false);
     }
   } catch (...) {
-    ema_->swap_with_params();
+    restore();
     throw;
   }
   tape_.set_grad_enabled(true);
-  ema_->swap_with_params();
+  restore();
   return sum / batches;
 }
 

@@ -79,7 +79,7 @@ class Trainer {
   double last_grad_norm() const { return last_gn_; }
   double lr() const;
   // Flow-matching loss of the EMA weights on fixed batches of the validation episodes
-  // (-1 if there are none).
+  // (-1 if there are none). Leaves last_fm_loss() and last_eq_loss() the last step's.
   double validation_loss();
 
   // Writes config.json and checkpoint.safetensors into run_dir (each atomically); with several

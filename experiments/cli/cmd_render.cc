@@ -1,6 +1,7 @@
-// `symflow render`: roll out a task's scripted expert and write PREFIX.gif (animated) and
-// PREFIX.png (a strip of evenly spaced frames). Works for every task in the registry; each task
-// draws itself through Env::render.
+// `symflow render`: roll out a task's scripted expert, or with --policy a trained policy, and
+// write PREFIX.gif (animated) and PREFIX.png (a strip of evenly spaced frames), both drawn with
+// the same --size, --strip, --columns and --fps. Works for every task that draws itself through
+// Env::render (Push-T and the mobile tasks).
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -48,7 +49,15 @@ void run_render(const RenderArgs& a) {
   if (!a.policy.empty()) {
     // A trained policy: its run folder names the task and variant.
     const sims::MirrorSide cfg = sims::parse_config(a.config);
-    const bool ok = exp::render_policy_rollout(a.policy, cfg, a.seed, a.out, a.size, 10000);
+    // Every frame of the episode, drawn as the expert's are (the same --size, --strip, --columns
+    // and --fps).
+    exp::RenderOptions opt;
+    opt.size = a.size;
+    opt.max_frames = 10000;
+    opt.strip = a.strip;
+    opt.columns = a.columns;
+    opt.fps = a.fps;
+    const bool ok = exp::render_policy_rollout(a.policy, cfg, a.seed, a.out, opt);
     std::printf("policy %s config %s seed %llu: %s -> %s.gif, %s.png\n", a.policy.c_str(),
                 sims::config_name(cfg), static_cast<unsigned long long>(a.seed),
                 ok ? "success" : "no success", a.out.c_str(), a.out.c_str());

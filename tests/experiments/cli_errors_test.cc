@@ -18,11 +18,13 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "tests/support/scratch.h"
@@ -362,6 +364,52 @@ TEST(CliErrors, Render) {
   });
   expect_refused({"render", "--policy", bad_ckpt, "--out", o},
                  {(fs::path(bad_ckpt) / "checkpoint.safetensors").string()});
+}
+
+namespace {
+
+// The PNG's width and height (its IHDR chunk) and the first GIF frame's delay in 1/100 s.
+std::pair<int, int> png_size(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::string b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (b.size() < 24 || b.compare(12, 4, "IHDR") != 0) ADD_FAILURE() << p << " is not a PNG";
+  auto be32 = [&](size_t o) {
+    return b.size() < o + 4 ? -1
+                            : (static_cast<unsigned char>(b[o]) << 24 |
+                               static_cast<unsigned char>(b[o + 1]) << 16 |
+                               static_cast<unsigned char>(b[o + 2]) << 8 |
+                               static_cast<unsigned char>(b[o + 3]));
+  };
+  return {be32(16), be32(20)};
+}
+int gif_delay(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::string b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t at = b.find(std::string("\x21\xF9\x04", 3));  // graphic control extension
+  if (at == std::string::npos || at + 6 > b.size()) return -1;
+  return static_cast<unsigned char>(b[at + 4]) | static_cast<unsigned char>(b[at + 5]) << 8;
+}
+
+}  // namespace
+
+// `render --policy` draws with the options the expert's render takes: --size, --strip, --columns
+// and --fps (it used to take --size alone and write an 8-frame row at the control rate).
+TEST(CliRender, PolicyRenderTakesTheExpertRendersOptions) {
+  const std::string data = out("pusht2.h5"), run_dir = out("pusht_run");
+  expect_ran(run({"collect", "--task", "pusht", "--episodes", "2", "--threads", "1", "--out",
+                  data}));
+  expect_ran(run({"train", "--data", data, "--budget", "smoke", "--set", "steps=2", "--set",
+                  "val_fraction=0", "--set", "threads=1", "--quiet", "--out", run_dir}));
+  for (const bool policy : {false, true}) {
+    const std::string prefix = out(policy ? "policy_frames" : "expert_frames");
+    std::vector<std::string> args = {"render", "--size", "32", "--strip", "5", "--columns", "2",
+                                     "--fps", "4", "--out", prefix};
+    if (policy) args.insert(args.end(), {"--policy", run_dir});
+    expect_ran(run(args));
+    // 5 frames of 32 px in rows of 2: 3 rows, 2 columns, 4 white pixels between them.
+    EXPECT_EQ(png_size(prefix + ".png"), std::make_pair(2 * 32 + 4, 3 * 32 + 2 * 4)) << prefix;
+    EXPECT_EQ(gif_delay(prefix + ".gif"), 25) << prefix;  // 4 frames a second
+  }
 }
 
 TEST(CliErrors, MirrorCheck) {

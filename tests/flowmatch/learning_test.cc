@@ -326,6 +326,24 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
 
 // A run resumed after its last step (killed while it was being evaluated, say) has nothing to
 // train and reports the loss and validation loss it logged, not zeros.
+// The loss parts a log record reports are the training step's, also on a validation step: the
+// validation pass (EMA weights, no consistency term) leaves them alone.
+TEST(Trainer, ValidationKeepsTheLastStepsLossParts) {
+  fm::DemoDataset ds = bimodal_dataset(1000, -1, 1, 3);
+  fm::TrainConfig c = toy_config(fm::Method::kEquivReg);
+  c.width = 32;
+  c.val_fraction = 0.2;
+  fm::Trainer t(c, ds);
+  for (int i = 0; i < 5; ++i) t.step();
+  const double fm = t.last_fm_loss(), eq = t.last_eq_loss();
+  ASSERT_GT(eq, 0) << "equivreg's consistency term";
+  const double val = t.validation_loss();
+  EXPECT_GT(val, 0);
+  EXPECT_NE(val, fm);
+  EXPECT_EQ(t.last_fm_loss(), fm);
+  EXPECT_EQ(t.last_eq_loss(), eq);
+}
+
 TEST(Trainer, ResumeAfterTheLastStepReportsTheLoggedLosses) {
   fm::DemoDataset ds = bimodal_dataset(400, -1, 1, 3);
   fm::TrainConfig c = toy_config(fm::Method::kBaseline);
