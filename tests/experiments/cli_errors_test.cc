@@ -18,7 +18,6 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -370,8 +369,7 @@ namespace {
 
 // The PNG's width and height (its IHDR chunk) and the first GIF frame's delay in 1/100 s.
 std::pair<int, int> png_size(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::string b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string b = slurp(p);
   if (b.size() < 24 || b.compare(12, 4, "IHDR") != 0) ADD_FAILURE() << p << " is not a PNG";
   auto be32 = [&](size_t o) {
     return b.size() < o + 4 ? -1
@@ -383,8 +381,7 @@ std::pair<int, int> png_size(const fs::path& p) {
   return {be32(16), be32(20)};
 }
 int gif_delay(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::string b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string b = slurp(p);
   const size_t at = b.find(std::string("\x21\xF9\x04", 3));  // graphic control extension
   if (at == std::string::npos || at + 6 > b.size()) return -1;
   return static_cast<unsigned char>(b[at + 4]) | static_cast<unsigned char>(b[at + 5]) << 8;

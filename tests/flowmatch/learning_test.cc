@@ -324,8 +324,6 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   std::filesystem::remove_all(b);
 }
 
-// A run resumed after its last step (killed while it was being evaluated, say) has nothing to
-// train and reports the loss and validation loss it logged, not zeros.
 // The loss parts a log record reports are the training step's, also on a validation step: the
 // validation pass (EMA weights, no consistency term) leaves them alone.
 TEST(Trainer, ValidationKeepsTheLastStepsLossParts) {
@@ -344,6 +342,8 @@ TEST(Trainer, ValidationKeepsTheLastStepsLossParts) {
   EXPECT_EQ(t.last_eq_loss(), eq);
 }
 
+// A run resumed after its last step (killed while it was being evaluated, say) has nothing to
+// train and reports the loss and validation loss it logged, not zeros.
 TEST(Trainer, ResumeAfterTheLastStepReportsTheLoggedLosses) {
   fm::DemoDataset ds = bimodal_dataset(400, -1, 1, 3);
   fm::TrainConfig c = toy_config(fm::Method::kBaseline);
