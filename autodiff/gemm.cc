@@ -1,5 +1,7 @@
 #include "autodiff/gemm.h"
 
+#include "autodiff/helper_thread.h"
+
 #include <omp.h>
 #include <oneapi/dnnl/dnnl.h>
 
@@ -30,41 +32,100 @@ void set_gemm_recorder(std::vector<GemmShape>* rec) {
   g_recorder.store(rec, std::memory_order_release);
 }
 
-template <>
-void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
-                 const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
-                 int64_t ldc) {
-  if (M == 0 || N == 0) return;
-  record(trans_a, trans_b, M, N, K, lda, ldb, ldc, beta != 0.f);
-  if (K == 0) {
-    // dnnl rejects K = 0; C = beta C.
-    for (int64_t i = 0; i < M; ++i)
-      for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.f ? 0.f : beta * C[i * ldc + j];
-    return;
-  }
-  // Small products with more than a few rows run on the calling thread: oneDNN's split of them
-  // over two threads costs more than it saves (the transformer's batch-1 velocity, 19-row
-  // products of width 128 to 512: 10-step sample 5.8-6.9 ms on two threads, 4.2-5.2 ms with
-  // this rule). Matrix-vector products (fewer rows) are bound by reading the weights and keep
-  // every thread (the MLP's batch-1 velocity: 0.035-0.044 ms, 0.042-0.050 ms on one thread; a
-  // kernel of our own splitting the outputs over the threads took 0.044-0.048 ms).
-  // The choice depends on the shape alone, so it is the same at every call of a shape.
-  const int threads = omp_get_max_threads();
-  const bool serial = threads > 1 && M >= kSerialGemmMinRows && M * N * K < kSerialGemmWork;
-  if (serial) omp_set_num_threads(1);
-  const dnnl_status_t st = dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A,
-                                      lda, B, ldb, beta, C, ldc);
-  if (serial) omp_set_num_threads(threads);  // before any throw below
+namespace {
+
+void check_dnnl(dnnl_status_t st, int64_t M, int64_t N, int64_t K) {
   if (st != dnnl_success)
     throw std::runtime_error("gemm: dnnl_sgemm failed with status " + std::to_string(st) +
                              " for M=" + std::to_string(M) + " N=" + std::to_string(N) +
                              " K=" + std::to_string(K));
 }
 
+// One block, rows [i0, i1) x columns [j0, j1), of C = alpha op(A) op(B) + beta C, then its
+// epilogue; run by run_in_two, which sets the thread's OpenMP thread count to 1.
+struct Half {
+  bool trans_a = false, trans_b = false;
+  int64_t K = 0, lda = 0, ldb = 0, ldc = 0, i0 = 0, i1 = 0, j0 = 0, j1 = 0;
+  float alpha = 1, beta = 0;
+  const float* A = nullptr;
+  const float* B = nullptr;
+  float* C = nullptr;
+  GemmEpilogue epilogue;
+
+  void run() const {
+    const int64_t m = i1 - i0, n = j1 - j0;
+    // Rows i0.. of op(A) and columns j0.. of op(B), in their stored layouts.
+    const float* a = trans_a ? A + i0 : A + i0 * lda;
+    const float* b = trans_b ? B + j0 * ldb : B + j0;
+    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', m, n, K, alpha, a, lda, b,
+                          ldb, beta, C + i0 * ldc + j0, ldc),
+               m, n, K);
+    if (epilogue) epilogue(i0, i1, j0, j1, /*may_fork=*/false);
+  }
+};
+
+}  // namespace
+
+template <>
+void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                 const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                 int64_t ldc, GemmEpilogue epilogue) {
+  if (M == 0 || N == 0) return;
+  record(trans_a, trans_b, M, N, K, lda, ldb, ldc, beta != 0.f);
+  if (K == 0) {
+    // dnnl rejects K = 0; C = beta C.
+    for (int64_t i = 0; i < M; ++i)
+      for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.f ? 0.f : beta * C[i * ldc + j];
+    if (epilogue) epilogue(0, M, 0, N, true);
+    return;
+  }
+  const int64_t work = M * N * K;
+  if (work >= kSerialGemmWork) {
+    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A, lda, B,
+                          ldb, beta, C, ldc),
+               M, N, K);
+    if (epilogue) epilogue(0, M, 0, N, true);
+    return;
+  }
+  // Small products. oneDNN's own split of them over OpenMP's threads costs more than it saves:
+  // with 19 rows (the transformer's batch-1 velocity) the 10-step sample took 5.8-6.9 ms on two
+  // threads against 4.2-5.2 on one, and for one row (the MLP's) the fork and join of every
+  // layer took about half of the velocity's time (docs/benchmarks.md).
+  const bool by_rows = M >= kSplitGemmMinRows && N < kSplitGemmRowsBelowCols;
+  if (work < kSplitGemmMinWork || M >= kSplitGemmMaxRows ||
+      (!by_rows && N < kSplitGemmMinCols)) {
+    {
+      const int before = omp_get_max_threads();
+      if (before != 1) omp_set_num_threads(1);
+      struct Restore {
+        int n;
+        ~Restore() {
+          if (n != 1) omp_set_num_threads(n);
+        }
+      } restore{before};
+      check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A, lda, B,
+                            ldb, beta, C, ldc),
+                 M, N, K);
+    }
+    if (epilogue) epilogue(0, M, 0, N, true);
+    return;
+  }
+  Half left{trans_a, trans_b, K, lda, ldb, ldc, 0, M, 0, N, alpha, beta, A, B, C, epilogue};
+  Half right = left;
+  if (by_rows) {
+    left.i1 = right.i0 = M / 2;
+  } else {
+    left.j1 = right.j0 =
+        (N / 2 + kSplitGemmColAlign - 1) / kSplitGemmColAlign * kSplitGemmColAlign;
+  }
+  auto parts = [&](int part) { (part == 0 ? left : right).run(); };
+  run_in_two(PartsRef(parts));
+}
+
 template <>
 void gemm<double>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, double alpha,
                   const double* A, int64_t lda, const double* B, int64_t ldb, double beta,
-                  double* C, int64_t ldc) {
+                  double* C, int64_t ldc, GemmEpilogue epilogue) {
   // op(A)(i, p) and op(B)(p, j) from the row-major storage.
   auto a = [&](int64_t i, int64_t p) { return trans_a ? A[p * lda + i] : A[i * lda + p]; };
   auto b = [&](int64_t p, int64_t j) { return trans_b ? B[j * ldb + p] : B[p * ldb + j]; };
@@ -87,6 +148,7 @@ void gemm<double>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, d
       }
     }
   }
+  if (epilogue && M > 0 && N > 0) epilogue(0, M, 0, N, true);
 }
 
 }  // namespace symflow::ad

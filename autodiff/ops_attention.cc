@@ -18,6 +18,7 @@
 #include <type_traits>
 
 #include "autodiff/act_math.h"
+#include "autodiff/helper_thread.h"
 #include "autodiff/kernels.h"
 #include "autodiff/ops.h"
 
@@ -30,6 +31,11 @@ using detail::input;
 namespace {
 
 constexpr int64_t kParallelAttnWork = 1 << 14;  // Tq*Tk*(Dk+Dv)*B*H multiply-adds
+// Forward attentions of fewer than kHelperAttnWork multiply-adds (a batch-1 transformer's: 92 k)
+// never open an OpenMP region: from kHelperAttnMinWork they share their heads with the helper
+// thread (helper_thread.h), below it they run on the calling thread.
+constexpr int64_t kHelperAttnWork = 1 << 19;
+constexpr int64_t kHelperAttnMinWork = 1 << 16;
 
 // Calls f(integral_constant<int, Dk>, integral_constant<int, Dv>) for the common head sizes
 // (compile-time sizes let the compiler keep a row of the output in registers), else with 0s.
@@ -485,8 +491,8 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
   auto run = [&](auto dk_tag, auto dv_tag) {
     constexpr int DK = decltype(dk_tag)::value, DV = decltype(dv_tag)::value;
-#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-    for (int64_t bh = 0; bh < B * H; ++bh) {
+    auto heads = [&](int64_t bh0, int64_t bh1) {
+    for (int64_t bh = bh0; bh < bh1; ++bh) {
       const int64_t b = bh / H, h = bh % H;
       const int64_t moff = batched ? b * Tq * Tk : 0;
       const T* qb = Q + b * Tq * ldq + h * Dk;
@@ -505,6 +511,20 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
       attention_forward_bh<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb, Tq, Tk, Dk, Dv,
                                       ldq, ldv, sc);
     }
+    };
+    const int64_t BH = B * H;
+    if (work < kHelperAttnWork) {
+      // A batch-1 velocity's attention: the heads in two halves, the second on the helper
+      // thread, where an OpenMP region would cost about as much as the work.
+      auto parts = [&](int part) { part == 0 ? heads(0, BH / 2) : heads(BH / 2, BH); };
+      if (work >= kHelperAttnMinWork && BH >= 2)
+        run_in_two(PartsRef(parts));
+      else
+        heads(0, BH);
+      return;
+    }
+#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
+    for (int64_t bh = 0; bh < BH; ++bh) heads(bh, bh + 1);
   };
   dispatch_head_dims(Dk, Dv, run);
   return y;
@@ -623,24 +643,42 @@ struct C2Heads {
   // q, k, v of a head: two runs of p columns 3 m apart in rows of 6 m; its output two runs m
   // apart in rows of 2 m.
   HeadLayout layout() const { return {6 * m, 6 * m, 2 * m, 3 * m, 3 * m, m}; }
-  // Per-thread buffers of `per` entries for the generic kernels (null for the fixed ones).
+  // Per-thread buffers of `per` entries for the generic kernels (null for the fixed ones): one
+  // per OpenMP thread, and at least the two of run_in_two's parts.
   template <class T>
   T* buffers(Tape<T>& t, int64_t per) const {
-    return c2_fixed_kernels(D(), Tn) ? nullptr : t.scratch(per * omp_get_max_threads());
+    return c2_fixed_kernels(D(), Tn) ? nullptr
+                                     : t.scratch(per * std::max(2, omp_get_max_threads()));
   }
   // f(d_tag, bh, offset of the head in qkv, offset in the output, this thread's buffer) for
   // every (batch, head), over the threads when the work is large enough; d_tag is
   // dispatch_head_dims's head size (0 for the generic kernels).
+  // Below kHelperAttnWork (batch-1 sampling) no OpenMP region, as in the plain attention.
   template <class T, class F>
   void run(T* buf, int64_t per, F&& f) const {
-    const int64_t work = B * H * Tn * Tn * 2 * D();
+    const int64_t work = B * H * Tn * Tn * 2 * D(), BH = B * H;
     dispatch_head_dims(D(), D(), [&](auto d_tag, auto) {
-#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-      for (int64_t bh = 0; bh < B * H; ++bh) {
+      auto one = [&](int64_t bh, T* w) {
         const int64_t b = bh / H, h = bh % H;
-        f(d_tag, bh, b * Tn * 6 * m + h * p(), b * Tn * 2 * m + h * p(),
-          buf ? buf + per * omp_get_thread_num() : nullptr);
+        f(d_tag, bh, b * Tn * 6 * m + h * p(), b * Tn * 2 * m + h * p(), w);
+      };
+      if (work < kHelperAttnWork) {
+        auto parts = [&](int part) {
+          T* w = buf ? buf + per * part : nullptr;
+          for (int64_t bh = part == 0 ? 0 : BH / 2; bh < (part == 0 ? BH / 2 : BH); ++bh)
+            one(bh, w);
+        };
+        if (work >= kHelperAttnMinWork && BH >= 2) {
+          run_in_two(PartsRef(parts));
+        } else {
+          parts(0);
+          parts(1);
+        }
+        return;
       }
+#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
+      for (int64_t bh = 0; bh < BH; ++bh)
+        one(bh, buf ? buf + per * omp_get_thread_num() : nullptr);
     });
   }
 };

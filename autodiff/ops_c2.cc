@@ -24,6 +24,7 @@
 
 #include "autodiff/act_math.h"
 #include "autodiff/gemm.h"
+#include "autodiff/helper_thread.h"
 #include "autodiff/kernels.h"
 #include "autodiff/ops.h"
 
@@ -36,16 +37,17 @@ using detail::input;
 
 namespace {
 
-// The two blocks' GEMMs are independent and (for regular features) of the same size. On two
-// threads each block runs on its own thread (one single-threaded GEMM each: a GEMM called inside a
-// parallel region runs on its caller's thread) instead of both GEMMs splitting each of two
-// half-size products over both threads; otherwise one after the other, each on every thread.
-// Below this many multiply-adds (batch-1 sampling) there is no parallel region at all.
-constexpr int64_t kBlockParallelMacs = int64_t(1) << 18;
+// The two blocks' GEMMs are independent and (for regular features) of the same size, so each
+// block runs on a thread of its own: from kSerialGemmWork multiply-adds in an OpenMP region of
+// two threads (one single-threaded GEMM each: a GEMM called inside a parallel region runs on
+// its caller's thread), below it (batch-1 sampling) through run_in_two, the helper thread
+// (helper_thread.h), where an OpenMP region's fork and join would cost as much as the work.
+// Either way each block's GEMM is the same call, so the bits do not depend on the path.
+constexpr int64_t kBlockHelperMacs = int64_t(1) << 17;  // below: one block after the other
 
 template <class A, class B>
 void run_blocks(int64_t macs, A&& block0, B&& block1) {
-  if (macs >= kBlockParallelMacs && omp_get_max_threads() == 2 && !omp_in_parallel()) {
+  if (macs >= kSerialGemmWork && omp_get_max_threads() == 2 && !omp_in_parallel()) {
 #pragma omp parallel num_threads(2)
     {
       if (omp_get_thread_num() == 0)
@@ -53,6 +55,9 @@ void run_blocks(int64_t macs, A&& block0, B&& block1) {
       else
         block1();
     }
+  } else if (macs >= kBlockHelperMacs) {
+    auto parts = [&](int part) { part == 0 ? block0() : block1(); };
+    run_in_two(PartsRef(parts));
   } else {
     block0();
     block1();

@@ -160,31 +160,38 @@ Var<T> linear(Var<T> x, Var<T> W, Var<T> b, Act act) {
   n.cols = in;
   n.aux = d;
   T* yv = n.out;
-  gemm<T>(false, true, R, out, in, T(1), x.value(), in, W.value(), in, T(0), yv, out);
   const T* bv = b.valid() ? b.value() : nullptr;
-  if (act == Act::kNone && !bv) return y;
-  // In place on y: z = y + b, then y = act(z) (and d = act'(z)).
-  detail::dispatch_act(act, [&](auto tag) {
-    constexpr Act A = decltype(tag)::value;
-#pragma omp parallel for schedule(static) if (R * out >= detail::kParallelElems)
-    for (int64_t r = 0; r < R; ++r) {
-      T* yr = yv + r * out;
-      if (d) {
-        T* dr = d + r * out;
-        if (bv) {
-          for (int64_t j = 0; j < out; ++j)
-            yr[j] = detail::act_forward_derivative<A>(yr[j] + bv[j], dr[j]);
+  if (act == Act::kNone && !bv) {
+    gemm<T>(false, true, R, out, in, T(1), x.value(), in, W.value(), in, T(0), yv, out);
+    return y;
+  }
+  // The epilogue, in place on the block [r0, r1) x [j0, j1) of y: z = y + b, then y = act(z)
+  // (and d = act'(z)); run by gemm on the thread that computed the block.
+  auto epilogue = [&](int64_t r0, int64_t r1, int64_t j0, int64_t j1, bool may_fork) {
+    detail::dispatch_act(act, [&](auto tag) {
+      constexpr Act A = decltype(tag)::value;
+#pragma omp parallel for schedule(static) if (may_fork && R * out >= detail::kParallelElems)
+      for (int64_t r = r0; r < r1; ++r) {
+        T* yr = yv + r * out;
+        if (d) {
+          T* dr = d + r * out;
+          if (bv) {
+            for (int64_t j = j0; j < j1; ++j)
+              yr[j] = detail::act_forward_derivative<A>(yr[j] + bv[j], dr[j]);
+          } else {
+            for (int64_t j = j0; j < j1; ++j)
+              yr[j] = detail::act_forward_derivative<A>(yr[j], dr[j]);
+          }
+        } else if (bv) {
+          for (int64_t j = j0; j < j1; ++j) yr[j] = detail::act_forward<A>(yr[j] + bv[j]);
         } else {
-          for (int64_t j = 0; j < out; ++j)
-            yr[j] = detail::act_forward_derivative<A>(yr[j], dr[j]);
+          for (int64_t j = j0; j < j1; ++j) yr[j] = detail::act_forward<A>(yr[j]);
         }
-      } else if (bv) {
-        for (int64_t j = 0; j < out; ++j) yr[j] = detail::act_forward<A>(yr[j] + bv[j]);
-      } else {
-        for (int64_t j = 0; j < out; ++j) yr[j] = detail::act_forward<A>(yr[j]);
       }
-    }
-  });
+    });
+  };
+  gemm<T>(false, true, R, out, in, T(1), x.value(), in, W.value(), in, T(0), yv, out,
+          GemmEpilogue(epilogue));
   return y;
 }
 

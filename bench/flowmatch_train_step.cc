@@ -28,6 +28,7 @@
 
 #include "bench/gemm_replay.h"
 #include "bench/synthetic_demos.h"
+#include "common/openmp_wait.h"
 #include "common/rng.h"
 #include "flowmatch/policy.h"
 #include "flowmatch/trainer.h"
@@ -46,6 +47,7 @@ double process_cpu_seconds() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  symflow::default_openmp_wait(argv);  // the symflow program's policy (common/openmp_wait.h)
   int steps = 30, threads = 2, rounds = 5;
   std::string budget = "paper";
   std::string only;  // run only the variants whose label contains this (and their baselines)

@@ -32,6 +32,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -41,6 +42,7 @@
 #include "autodiff/tape.h"
 #include "bench/gemm_replay.h"
 #include "common/fast_normal.h"
+#include "common/openmp_wait.h"
 #include "nn/init.h"
 #include "nn/layers.h"
 #include "nn/optim.h"
@@ -314,6 +316,7 @@ void bench_infer(const Workload& w, VelocityNet& model, int iters) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  symflow::default_openmp_wait(argv);  // the symflow program's policy (common/openmp_wait.h)
   CLI::App app{"symflow flow-matching training-step and inference benchmark (W1-W4)"};
   int threads = 2, steps = 100, warmup = 10, infer_iters = 200;
   std::string only = "W1,W2,W3,W4", norm_name = "layernorm", clock_name = "wall";
@@ -340,6 +343,10 @@ int main(int argc, char** argv) {
                                        {"W2", "fm_mlp_bimanual", 58, 320, 256},
                                        {"W3", "fm_transformer", 10, 32, 64},
                                        {"W4", "fm_mlp_pusht_small", 10, 32, 64}};
+    const char* spin = std::getenv("GOMP_SPINCOUNT");
+    const char* policy = std::getenv("OMP_WAIT_POLICY");
+    std::printf("# symflow GOMP_SPINCOUNT=%s OMP_WAIT_POLICY=%s\n", spin ? spin : "(unset)",
+                policy ? policy : "(unset)");
     std::printf("# symflow threads=%d steps=%d warmup=%d gemm=oneDNN W3norm=%s clock=%s\n", threads,
                 steps, warmup, norm == nn::NormLayer::kRMSNorm ? "RMSNorm" : "LayerNorm",
                 clock_name.c_str());

@@ -1,5 +1,5 @@
 # Small utilities below every other library (symflow_library() links it into each of them).
-symflow_library(common SOURCES atomic_file.cc dist.cc stats.cc)
+symflow_library(common SOURCES atomic_file.cc dist.cc openmp_wait.cc stats.cc)
 
 # dist::MpiSession (common/mpi.h): MPI's implementation of dist::Comm, for the `symflow` program
 # and the MPI tests. Optional: -DSYMFLOW_WITH_MPI=OFF builds without it, and `symflow` then runs

@@ -1,8 +1,6 @@
 // The `symflow` program: collect, train, eval, reproduce, render, mirror-check, commutant. Each
 // sub-command lives in its own cli/cmd_<name>.cc. Started by mpirun or srun (a build with MPI),
 // `reproduce` shares its cells over the ranks and `train` shares each batch (docs/distributed.md).
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -11,6 +9,7 @@
 #include <string>
 #include <thread>
 
+#include "common/openmp_wait.h"
 #include "experiments/cli/command.h"
 #ifdef SYMFLOW_HAVE_MPI
 #include "common/mpi.h"
@@ -43,21 +42,6 @@ int default_threads(int fallback) {
 }  // namespace symflow::cli
 
 namespace {
-
-// The default barrier wait of OpenMP. libgomp's (GOMP_SPINCOUNT 300000) spins at every barrier
-// for up to a few milliseconds before sleeping. Two jobs on the two cores then spin against each
-// other: each training ran at 0.22x (MLP) and 0.06x (transformer) of its speed alone. With 1000
-// spins a waiting thread soon gives its core away: 0.55x to 0.6x of the solo speed, and no
-// solo speed measurably lost (OMP_WAIT_POLICY=passive lost about 10 % on the MLP step;
-// docs/benchmarks.md). libgomp reads its environment once, when it is loaded, before main; so
-// when the user has chosen neither OMP_WAIT_POLICY nor GOMP_SPINCOUNT, the program sets
-// GOMP_SPINCOUNT=1000 and starts itself again (once: the second start finds it set). Should
-// the exec fail, the program goes on with the library's default.
-void default_openmp_wait(char** argv) {
-  if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return;
-  if (::setenv("GOMP_SPINCOUNT", "1000", 0) != 0) return;
-  ::execv("/proc/self/exe", argv);
-}
 
 int run(int argc, char** argv) {
   CLI::App app{"symflow: symmetry-constrained flow-matching robot policies"};
@@ -109,7 +93,7 @@ int run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  default_openmp_wait(argv);
+  symflow::default_openmp_wait(argv);
 #ifdef SYMFLOW_HAVE_MPI
   std::unique_ptr<symflow::dist::MpiSession> mpi;
   try {

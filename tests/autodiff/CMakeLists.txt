@@ -12,3 +12,6 @@ symflow_test(autodiff_precision_test SOURCES precision_test.cc LIBS symflow::aut
 target_compile_options(autodiff_ceres_test PRIVATE -march=x86-64)
 symflow_test(autodiff_act_math_test SOURCES act_math_test.cc LIBS symflow::autodiff TIMEOUT 60
              LABELS autodiff)
+# The helper thread of batch-1 inference: 2 threads (label `threads`: ThreadSanitizer too).
+symflow_test(autodiff_helper_thread_test SOURCES helper_thread_test.cc LIBS symflow::autodiff
+             TIMEOUT 60 LABELS autodiff THREADS "HelperThread.*")

@@ -54,19 +54,19 @@ TEST(Gemm, FloatSgemmMatchesDoubleReferenceForAllTransposes) {
     }
 }
 
-// The rule of gemm.h: products of at least kSerialGemmMinRows rows and fewer than
-// kSerialGemmWork multiply-adds run on the calling thread, so they give the same bits at any
-// thread count; every shape matches the double reference (alpha and beta too), and the caller's
-// thread setting is the same after the call.
+// The rule of gemm.h: products of fewer than kSerialGemmWork multiply-adds never use OpenMP's
+// threads (whole on the calling thread, or in halves fixed by the shape), so they give the same
+// bits at any thread count; every shape matches the double reference (alpha and beta too), and
+// the caller's thread setting is the same after the call.
 TEST(Gemm, SmallProductsGiveTheSameBitsAtAnyThreadCountAndKeepTheThreadSetting) {
   struct Case {
     int64_t M, N, K;
     bool trans_b, same_bits;
   };
-  const Case cases[] = {{19, 128, 128, true, true},    // the transformer's batch-1 products
-                        {1, 512, 512, true, false},    // batch-1 MLP layer: both threads
-                        {3, 37, 74, false, false},     // few rows: both threads
-                        {8, 37, 74, false, true},      // the fewest rows that run serially
+  const Case cases[] = {{19, 128, 128, true, true},    // the transformer's batch-1: row halves
+                        {1, 512, 512, true, true},     // batch-1 MLP layer: column halves
+                        {3, 37, 74, false, true},      // under kSplitGemmMinWork: whole
+                        {64, 256, 74, true, true},     // kSplitGemmMaxRows rows or more: whole
                         {256, 256, 64, true, false}};  // at the work limit: oneDNN, 2 threads
   static_assert(256 * 256 * 64 >= kSerialGemmWork);
   const int before = omp_get_max_threads();
