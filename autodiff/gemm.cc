@@ -1,7 +1,5 @@
 #include "autodiff/gemm.h"
 
-#include "autodiff/helper_thread.h"
-
 #include <omp.h>
 #include <oneapi/dnnl/dnnl.h>
 
@@ -11,14 +9,16 @@
 #include <stdexcept>
 #include <string>
 
+#include "autodiff/helper_thread.h"
+
 namespace symflow::ad {
 
 namespace {
 std::atomic<std::vector<GemmShape>*> g_recorder{nullptr};
 std::mutex g_recorder_mutex;
 
-void record(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, int64_t lda,
-            int64_t ldb, int64_t ldc, bool accumulate) {
+void record(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, int64_t lda, int64_t ldb,
+            int64_t ldc, bool accumulate) {
   if (!g_recorder.load(std::memory_order_relaxed)) return;
   const GemmShape s{trans_a, trans_b, M, N, K, lda, ldb, ldc, accumulate, omp_in_parallel() != 0};
   std::lock_guard<std::mutex> lock(g_recorder_mutex);
@@ -57,8 +57,8 @@ struct Half {
     // Rows i0.. of op(A) and columns j0.. of op(B), in their stored layouts.
     const float* a = trans_a ? A + i0 : A + i0 * lda;
     const float* b = trans_b ? B + j0 * ldb : B + j0;
-    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', m, n, K, alpha, a, lda, b,
-                          ldb, beta, C + i0 * ldc + j0, ldc),
+    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', m, n, K, alpha, a, lda, b, ldb,
+                          beta, C + i0 * ldc + j0, ldc),
                m, n, K);
     if (epilogue) epilogue(i0, i1, j0, j1, /*may_fork=*/false);
   }
@@ -81,8 +81,8 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
   }
   const int64_t work = M * N * K;
   if (work >= kSerialGemmWork) {
-    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A, lda, B,
-                          ldb, beta, C, ldc),
+    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A, lda, B, ldb,
+                          beta, C, ldc),
                M, N, K);
     if (epilogue) epilogue(0, M, 0, N, true);
     return;
@@ -92,8 +92,7 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
   // threads against 4.2-5.2 on one, and for one row (the MLP's) the fork and join of every
   // layer took about half of the velocity's time (docs/benchmarks.md).
   const bool by_rows = M >= kSplitGemmMinRows && N < kSplitGemmRowsBelowCols;
-  if (work < kSplitGemmMinWork || M >= kSplitGemmMaxRows ||
-      (!by_rows && N < kSplitGemmMinCols)) {
+  if (work < kSplitGemmMinWork || M >= kSplitGemmMaxRows || (!by_rows && N < kSplitGemmMinCols)) {
     {
       const int before = omp_get_max_threads();
       if (before != 1) omp_set_num_threads(1);
@@ -115,8 +114,7 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
   if (by_rows) {
     left.i1 = right.i0 = M / 2;
   } else {
-    left.j1 = right.j0 =
-        (N / 2 + kSplitGemmColAlign - 1) / kSplitGemmColAlign * kSplitGemmColAlign;
+    left.j1 = right.j0 = (N / 2 + kSplitGemmColAlign - 1) / kSplitGemmColAlign * kSplitGemmColAlign;
   }
   auto parts = [&](int part) { (part == 0 ? left : right).run(); };
   run_in_two(PartsRef(parts));

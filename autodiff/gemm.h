@@ -29,7 +29,7 @@
 
 namespace symflow::ad {
 
-inline constexpr int64_t kSerialGemmWork = int64_t(1) << 21;   // M * N * K
+inline constexpr int64_t kSerialGemmWork = int64_t(1) << 21;    // M * N * K
 inline constexpr int64_t kSplitGemmMinWork = int64_t(1) << 16;  // M * N * K
 inline constexpr int64_t kSplitGemmMinCols = 32;
 inline constexpr int64_t kSplitGemmMinRows = 16;
@@ -68,7 +68,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, T alpha, 
 struct GemmShape {
   bool trans_a = false, trans_b = false;
   int64_t M = 0, N = 0, K = 0, lda = 0, ldb = 0, ldc = 0;
-  bool accumulate = false;  // beta != 0
+  bool accumulate = false;   // beta != 0
   bool in_parallel = false;  // called from inside an OpenMP parallel region
   double flops() const { return 2.0 * double(M) * double(N) * double(K); }
 };

@@ -29,10 +29,12 @@ struct OneThread {
 
 // The caller publishes a job by bumping `posted_`; the helper, spinning, takes it (`taken_`),
 // runs it and publishes `done_`. A caller that finds its job not taken when its own part is
-// done takes it back and runs it: it never waits for a helper that is not running. After kHelperSpin without a job the helper sleeps on `bell_`. Lost wake-ups: the
-// helper clears `awake_`, reads the bell, then checks `posted_` once more before it sleeps; a
-// caller that posted after that check reads `awake_` false (all seq_cst) and rings, so the
-// bell's value has changed and the wait returns.
+// done takes it back and runs it: it never waits for a helper that is not running. Jobs are
+// one at a time (`busy_`), so `taken_` goes from seq - 1 to seq exactly once, by one thread.
+// After kHelperSpin without a job the helper sleeps on `bell_`. Lost wake-ups: the helper
+// clears `awake_`, reads the bell, then checks `posted_` once more before it sleeps; a caller
+// that posted after that check reads `awake_` false (all seq_cst) and rings, so the bell's
+// value has changed and the wait returns.
 class Helper {
  public:
   // Created on first use and never destroyed (no join at exit, while another static's
@@ -128,8 +130,8 @@ class Helper {
   alignas(64) std::atomic<bool> awake_{false};
   std::atomic<uint32_t> bell_{0};
   std::optional<PartsRef> job_;  // written by the caller before posted_, read after it
-  std::exception_ptr error_;      // written by the helper before done_, read after it
-  std::thread thread_;            // last: starts once the members above exist
+  std::exception_ptr error_;     // written by the helper before done_, read after it
+  std::thread thread_;           // last: starts once the members above exist
 };
 
 }  // namespace

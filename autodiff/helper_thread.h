@@ -9,8 +9,8 @@
 // sleeps; run_in_two never waits for a helper that is not running: asleep, it runs both parts
 // on the calling thread, parts(0) first, and wakes the helper for the calls that follow; awake
 // but not yet started on parts(1) when parts(0) is done (descheduled: another job or OpenMP's
-// spinning threads hold the other core), it takes parts(1) back and runs it itself. Both parts also run
-// on the calling thread when OpenMP allows it one thread, when it is inside a parallel region,
+// spinning threads hold the other core), it takes parts(1) back and runs it itself. Both parts also
+// run on the calling thread when OpenMP allows it one thread, when it is inside a parallel region,
 // when another thread is using the helper, and in the child of a fork(). So a part must give
 // the same result on either thread and in either order: the parts write disjoint outputs.
 //

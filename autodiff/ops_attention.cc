@@ -270,8 +270,8 @@ struct HeadLayout {
 // attention_forward_bh for fixed head sizes and Tk <= kMaxTransposedKeys: the same results up to
 // the order of each dot product's additions.
 template <class T, int DK, int DV, int S>
-void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T* P,
-                                     const T* mask, const int32_t* keep, int64_t Tq, int64_t Tk,
+void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T* P, const T* mask,
+                                     const int32_t* keep, int64_t Tq, int64_t Tk,
                                      const HeadLayout& L, T sc) {
   constexpr int NR = row_block<(DK > DV ? DK : DV)>();
   const int64_t ldt = round_up16(Tk);
@@ -331,8 +331,8 @@ void attention_forward_bh_transposed(const T* q, const T* k, const T* v, T* o, T
 
 // attention_backward_bh for fixed head sizes and Tk <= kMaxTransposedKeys (dP from transposed V).
 template <class T, int DK, int DV, int S>
-void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const T* P,
-                                      const T* dO, T* dq, T* dk, T* dv, int64_t Tq, int64_t Tk,
+void attention_backward_bh_transposed(const T* q, const T* k, const T* v, const T* P, const T* dO,
+                                      T* dq, T* dk, T* dv, int64_t Tq, int64_t Tk,
                                       const HeadLayout& L, T sc) {
   constexpr int NR = row_block<(DK > DV ? DK : DV)>();
   const int64_t ldt = round_up16(Tk);
@@ -492,25 +492,25 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
   auto run = [&](auto dk_tag, auto dv_tag) {
     constexpr int DK = decltype(dk_tag)::value, DV = decltype(dv_tag)::value;
     auto heads = [&](int64_t bh0, int64_t bh1) {
-    for (int64_t bh = bh0; bh < bh1; ++bh) {
-      const int64_t b = bh / H, h = bh % H;
-      const int64_t moff = batched ? b * Tq * Tk : 0;
-      const T* qb = Q + b * Tq * ldq + h * Dk;
-      const T* kb = K + b * Tk * ldq + h * Dk;
-      const T* vb = V + b * Tk * ldv + h * Dv;
-      T* ob = O + b * Tq * ldv + h * Dv;
-      const T* mb = M ? M + moff : nullptr;
-      const int32_t* keepb = keepv ? keepv + moff : nullptr;
-      if constexpr (DK > 0 && DV > 0) {
-        if (Tk <= kMaxTransposedKeys) {
-          attention_forward_bh_transposed<T, DK, DV, 1>(qb, kb, vb, ob, P + bh * Tq * Tk, mb,
-                                                        keepb, Tq, Tk, layout, sc);
-          continue;
+      for (int64_t bh = bh0; bh < bh1; ++bh) {
+        const int64_t b = bh / H, h = bh % H;
+        const int64_t moff = batched ? b * Tq * Tk : 0;
+        const T* qb = Q + b * Tq * ldq + h * Dk;
+        const T* kb = K + b * Tk * ldq + h * Dk;
+        const T* vb = V + b * Tk * ldv + h * Dv;
+        T* ob = O + b * Tq * ldv + h * Dv;
+        const T* mb = M ? M + moff : nullptr;
+        const int32_t* keepb = keepv ? keepv + moff : nullptr;
+        if constexpr (DK > 0 && DV > 0) {
+          if (Tk <= kMaxTransposedKeys) {
+            attention_forward_bh_transposed<T, DK, DV, 1>(qb, kb, vb, ob, P + bh * Tq * Tk, mb,
+                                                          keepb, Tq, Tk, layout, sc);
+            continue;
+          }
         }
+        attention_forward_bh<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb, Tq, Tk, Dk, Dv,
+                                        ldq, ldv, sc);
       }
-      attention_forward_bh<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb, Tq, Tk, Dk, Dv,
-                                      ldq, ldv, sc);
-    }
     };
     const int64_t BH = B * H;
     if (work < kHelperAttnWork) {
@@ -677,8 +677,7 @@ struct C2Heads {
         return;
       }
 #pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-      for (int64_t bh = 0; bh < BH; ++bh)
-        one(bh, buf ? buf + per * omp_get_thread_num() : nullptr);
+      for (int64_t bh = 0; bh < BH; ++bh) one(bh, buf ? buf + per * omp_get_thread_num() : nullptr);
     });
   }
 };
@@ -694,8 +693,8 @@ Var<T> c2_attention(Var<T> qkv, int heads) {
     fail(who, "qkv must be (B, T, 6 m) = [q0 | k0 | v0 | q1 | k1 | v1], got " + s.str());
   const int64_t B = s[0], Tn = s[1], m = s[2] / 6;
   if (heads <= 0 || m % heads != 0)
-    fail(who, "heads = " + std::to_string(heads) + " must divide the block width m = " +
-                  std::to_string(m) + " of qkv " + s.str());
+    fail(who, "heads = " + std::to_string(heads) +
+                  " must divide the block width m = " + std::to_string(m) + " of qkv " + s.str());
   const C2Heads heads_of{B, Tn, m, heads};
   const int64_t H = heads, p = heads_of.p(), D = heads_of.D();
   Var<T> y = t.record(Op::kC2Attention, Shape{B, Tn, 2 * m}, {qkv}, who);
@@ -798,7 +797,7 @@ void detail::bw_c2_attention(Tape<T>& t, const Node<T>& n) {
   template Var<T> attention<T>(Var<T>, Var<T>, Var<T>, int);                                  \
   template Var<T> attention<T>(Var<T>, Var<T>, Var<T>, int, Var<T>);                          \
   template Var<T> attention<T>(Var<T>, Var<T>, Var<T>, int, std::span<const uint8_t>, Shape); \
-  template void detail::bw_attention<T>(Tape<T>&, const Node<T>&);                          \
+  template void detail::bw_attention<T>(Tape<T>&, const Node<T>&);                            \
   template Var<T> c2_attention<T>(Var<T>, int);                                               \
   template void detail::bw_c2_attention<T>(Tape<T>&, const Node<T>&);
 SYMFLOW_INSTANTIATE(float)

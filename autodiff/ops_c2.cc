@@ -98,8 +98,8 @@ Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act) {
   const Shape& s1 = W1.shape();
   if (sx.rank != 2 && sx.rank != 3) fail(who, "x must be (N, in) or (B, T, in), got " + sx.str());
   if (s0.rank != 2 || s1.rank != 2 || s0[0] < 1 || s0[1] < 1 || s1[0] < 1 || s1[1] < 1)
-    fail(who, "W0 and W1 must be non-empty (out, in) matrices, got " + s0.str() + " and " +
-                  s1.str());
+    fail(who,
+         "W0 and W1 must be non-empty (out, in) matrices, got " + s0.str() + " and " + s1.str());
   const int64_t n0 = s0[1], n1 = s1[1], m0 = s0[0], m1 = s1[0];
   const int64_t n = n0 + n1, m = m0 + m1;
   if (sx[sx.rank - 1] != n)
@@ -112,8 +112,8 @@ Var<T> c2_linear(Var<T> x, Var<T> W0, Var<T> W1, Var<T> b, Act act) {
   if (b.valid()) {
     t.check(b, who);
     if (b.shape().rank != 1 || b.shape()[0] != m0)
-      fail(who, "bias must be (" + std::to_string(m0) + ") (W0's out features), got " +
-                    b.shape().str());
+      fail(who,
+           "bias must be (" + std::to_string(m0) + ") (W0's out features), got " + b.shape().str());
   }
   const int64_t R = sx.numel() / n;
   Shape sy = sx;
@@ -202,7 +202,7 @@ void detail::bw_c2_linear(Tape<T>& t, const Node<T>& nd) {
       });
 }
 
-#define SYMFLOW_INSTANTIATE(T)                                      \
+#define SYMFLOW_INSTANTIATE(T)                                       \
   template Var<T> c2_linear<T>(Var<T>, Var<T>, Var<T>, Var<T>, Act); \
   template void detail::bw_c2_linear<T>(Tape<T>&, const Node<T>&);
 SYMFLOW_INSTANTIATE(float)

@@ -2,6 +2,8 @@
 // halves of small products (autodiff/gemm.h) and the heads of a small attention. Every test
 // forces the helper's path (set_helper_wait) so it is taken whatever the machine's load, and
 // compares with the path that runs both parts on the calling thread.
+#include "autodiff/helper_thread.h"
+
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -14,7 +16,6 @@
 
 #include "autodiff/gemm.h"
 #include "autodiff/gradcheck.h"
-#include "autodiff/helper_thread.h"
 #include "autodiff/ops.h"
 
 namespace symflow::ad {
