@@ -112,7 +112,7 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
   Half left{trans_a, trans_b, K, lda, ldb, ldc, 0, M, 0, N, alpha, beta, A, B, C, epilogue};
   Half right = left;
   if (by_rows) {
-    left.i1 = right.i0 = M / 2;
+    left.i1 = right.i0 = M - M / 2;  // the caller, who starts first, takes the larger half
   } else {
     left.j1 = right.j0 = (N / 2 + kSplitGemmColAlign - 1) / kSplitGemmColAlign * kSplitGemmColAlign;
   }

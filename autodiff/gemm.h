@@ -8,7 +8,7 @@
 //    kSplitGemmMinWork multiply-adds (a batch-1 velocity's layers) are computed as two halves
 //    fixed by the shape, each a single-threaded oneDNN call, through run_in_two
 //    (helper_thread.h: the second half on the helper thread when it is awake): two row blocks
-//    (the first M / 2 rows) if M >= kSplitGemmMinRows and N < kSplitGemmRowsBelowCols, else two
+//    (the first M - M / 2 rows) if M >= kSplitGemmMinRows and N < kSplitGemmRowsBelowCols, else two
 //    column blocks if N >= kSplitGemmMinCols (the left one kSplitGemmColAlign-aligned, at least
 //    as wide as the right). The rest run whole on the calling thread. So a small product gives
 //    the same bits at any thread count, whichever thread ran a half. The caller's thread
