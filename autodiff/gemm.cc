@@ -34,7 +34,11 @@ void set_gemm_recorder(std::vector<GemmShape>* rec) {
 
 namespace {
 
-void check_dnnl(dnnl_status_t st, int64_t M, int64_t N, int64_t K) {
+// dnnl_sgemm on the calling thread's OpenMP threads; throws if it reports an error.
+void sgemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+           int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  const dnnl_status_t st = dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A,
+                                      lda, B, ldb, beta, C, ldc);
   if (st != dnnl_success)
     throw std::runtime_error("gemm: dnnl_sgemm failed with status " + std::to_string(st) +
                              " for M=" + std::to_string(M) + " N=" + std::to_string(N) +
@@ -53,13 +57,11 @@ struct Half {
   GemmEpilogue epilogue;
 
   void run() const {
-    const int64_t m = i1 - i0, n = j1 - j0;
     // Rows i0.. of op(A) and columns j0.. of op(B), in their stored layouts.
     const float* a = trans_a ? A + i0 : A + i0 * lda;
     const float* b = trans_b ? B + j0 * ldb : B + j0;
-    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', m, n, K, alpha, a, lda, b, ldb,
-                          beta, C + i0 * ldc + j0, ldc),
-               m, n, K);
+    sgemm(trans_a, trans_b, i1 - i0, j1 - j0, K, alpha, a, lda, b, ldb, beta, C + i0 * ldc + j0,
+          ldc);
     if (epilogue) epilogue(i0, i1, j0, j1, /*may_fork=*/false);
   }
 };
@@ -72,41 +74,26 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
                  int64_t ldc, GemmEpilogue epilogue) {
   if (M == 0 || N == 0) return;
   record(trans_a, trans_b, M, N, K, lda, ldb, ldc, beta != 0.f);
-  if (K == 0) {
-    // dnnl rejects K = 0; C = beta C.
-    for (int64_t i = 0; i < M; ++i)
-      for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.f ? 0.f : beta * C[i * ldc + j];
-    if (epilogue) epilogue(0, M, 0, N, true);
-    return;
-  }
-  const int64_t work = M * N * K;
-  if (work >= kSerialGemmWork) {
-    check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A, lda, B, ldb,
-                          beta, C, ldc),
-               M, N, K);
-    if (epilogue) epilogue(0, M, 0, N, true);
-    return;
-  }
   // Small products. oneDNN's own split of them over OpenMP's threads costs more than it saves:
   // with 19 rows (the transformer's batch-1 velocity) the 10-step sample took 5.8-6.9 ms on two
   // threads against 4.2-5.2 on one, and for one row (the MLP's) the fork and join of every
   // layer took about half of the velocity's time (docs/benchmarks.md).
+  const int64_t work = M * N * K;
   const bool by_rows = M >= kSplitGemmMinRows && N < kSplitGemmRowsBelowCols;
-  if (work < kSplitGemmMinWork || M >= kSplitGemmMaxRows || (!by_rows && N < kSplitGemmMinCols)) {
-    {
-      const int before = omp_get_max_threads();
-      if (before != 1) omp_set_num_threads(1);
-      struct Restore {
-        int n;
-        ~Restore() {
-          if (n != 1) omp_set_num_threads(n);
-        }
-      } restore{before};
-      check_dnnl(dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', M, N, K, alpha, A, lda, B,
-                            ldb, beta, C, ldc),
-                 M, N, K);
+  const bool split = K > 0 && work >= kSplitGemmMinWork && work < kSerialGemmWork &&
+                     M < kSplitGemmMaxRows && (by_rows || N >= kSplitGemmMinCols);
+  if (!split) {
+    if (K == 0) {
+      // dnnl rejects K = 0; C = beta C.
+      for (int64_t i = 0; i < M; ++i)
+        for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = beta == 0.f ? 0.f : beta * C[i * ldc + j];
+    } else if (work >= kSerialGemmWork) {
+      sgemm(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    } else {
+      OneOpenMPThread one;
+      sgemm(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     }
-    if (epilogue) epilogue(0, M, 0, N, true);
+    if (epilogue) epilogue(0, M, 0, N, true);  // after the thread count is restored
     return;
   }
   Half left{trans_a, trans_b, K, lda, ldb, ldc, 0, M, 0, N, alpha, beta, A, B, C, epilogue};

@@ -16,17 +16,6 @@ std::atomic<bool> g_forked{false};
 std::atomic<bool> g_wait{false};
 std::atomic<int64_t> g_calls{0}, g_on_helper{0};
 
-// Sets the calling thread's OpenMP thread count to 1 and restores it on every exit.
-struct OneThread {
-  int before = omp_get_max_threads();
-  OneThread() {
-    if (before != 1) omp_set_num_threads(1);
-  }
-  ~OneThread() {
-    if (before != 1) omp_set_num_threads(before);
-  }
-};
-
 // The caller publishes a job by bumping `posted_`; the helper, spinning, takes it (`taken_`),
 // runs it and publishes `done_`. A caller that finds its job not taken when its own part is
 // done takes it back and runs it: it never waits for a helper that is not running. Jobs are
@@ -64,7 +53,7 @@ class Helper {
     const uint32_t seq = posted_.fetch_add(1) + 1;
     if (!awake_.load()) ring();
     std::exception_ptr mine;
-    OneThread one;
+    OneOpenMPThread one;
     try {
       parts(0);
     } catch (...) {
@@ -136,6 +125,13 @@ class Helper {
 
 }  // namespace
 
+OneOpenMPThread::OneOpenMPThread() : before_(omp_get_max_threads()) {
+  if (before_ != 1) omp_set_num_threads(1);
+}
+OneOpenMPThread::~OneOpenMPThread() {
+  if (before_ != 1) omp_set_num_threads(before_);
+}
+
 bool run_in_two(PartsRef parts) {
   g_calls.fetch_add(1, std::memory_order_relaxed);
   if (omp_get_max_threads() > 1 && omp_in_parallel() == 0) {
@@ -153,7 +149,7 @@ bool run_in_two(PartsRef parts) {
       h->ring();  // asleep: wake it for the calls that follow
     }
   }
-  OneThread one;
+  OneOpenMPThread one;
   parts(0);
   parts(1);
   return false;

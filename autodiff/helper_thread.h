@@ -42,6 +42,19 @@ class PartsRef {
 // Returns true if parts(1) ran on the helper.
 bool run_in_two(PartsRef parts);
 
+// Sets the calling thread's OpenMP thread count to 1 for its lifetime and restores it on every
+// exit (how run_in_two runs a part, and how gemm runs a small product whole).
+class OneOpenMPThread {
+ public:
+  OneOpenMPThread();
+  ~OneOpenMPThread();
+  OneOpenMPThread(const OneOpenMPThread&) = delete;
+  OneOpenMPThread& operator=(const OneOpenMPThread&) = delete;
+
+ private:
+  int before_;
+};
+
 // Process totals since the start (tests and benchmarks): calls of run_in_two, and of those the
 // ones whose part 1 ran on the helper.
 struct HelperStats {

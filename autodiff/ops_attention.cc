@@ -37,6 +37,26 @@ constexpr int64_t kParallelAttnWork = 1 << 14;  // Tq*Tk*(Dk+Dv)*B*H multiply-ad
 constexpr int64_t kHelperAttnWork = 1 << 19;
 constexpr int64_t kHelperAttnMinWork = 1 << 16;
 
+// heads(bh0, bh1, slot) for the (batch, head) pairs [bh0, bh1) of [0, BH), together covering
+// them once, by the rule above for `work` multiply-adds; from kHelperAttnWork over OpenMP's
+// threads (one pair a call; slot = omp_get_thread_num()), below it in two halves (slots 0 and 1)
+// through run_in_two or one after the other. `slot` names the caller's scratch buffer.
+template <class F>
+void for_heads(int64_t BH, int64_t work, F&& heads) {
+  if (work < kHelperAttnWork) {
+    auto parts = [&](int part) { part == 0 ? heads(0, BH / 2, 0) : heads(BH / 2, BH, 1); };
+    if (work >= kHelperAttnMinWork && BH >= 2) {
+      run_in_two(PartsRef(parts));
+    } else {
+      parts(0);
+      parts(1);
+    }
+    return;
+  }
+#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
+  for (int64_t bh = 0; bh < BH; ++bh) heads(bh, bh + 1, omp_get_thread_num());
+}
+
 // Calls f(integral_constant<int, Dk>, integral_constant<int, Dv>) for the common head sizes
 // (compile-time sizes let the compiler keep a row of the output in registers), else with 0s.
 template <class F>
@@ -491,7 +511,7 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
   const int64_t work = B * H * Tq * Tk * (Dk + Dv);
   auto run = [&](auto dk_tag, auto dv_tag) {
     constexpr int DK = decltype(dk_tag)::value, DV = decltype(dv_tag)::value;
-    auto heads = [&](int64_t bh0, int64_t bh1) {
+    for_heads(B * H, work, [&](int64_t bh0, int64_t bh1, int) {
       for (int64_t bh = bh0; bh < bh1; ++bh) {
         const int64_t b = bh / H, h = bh % H;
         const int64_t moff = batched ? b * Tq * Tk : 0;
@@ -511,20 +531,7 @@ Var<T> attention_impl(Var<T> q, Var<T> k, Var<T> v, int heads, Var<T> amask,
         attention_forward_bh<T, DK, DV>(qb, kb, vb, ob, P + bh * Tq * Tk, mb, keepb, Tq, Tk, Dk, Dv,
                                         ldq, ldv, sc);
       }
-    };
-    const int64_t BH = B * H;
-    if (work < kHelperAttnWork) {
-      // A batch-1 velocity's attention: the heads in two halves, the second on the helper
-      // thread, where an OpenMP region would cost about as much as the work.
-      auto parts = [&](int part) { part == 0 ? heads(0, BH / 2) : heads(BH / 2, BH); };
-      if (work >= kHelperAttnMinWork && BH >= 2)
-        run_in_two(PartsRef(parts));
-      else
-        heads(0, BH);
-      return;
-    }
-#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-    for (int64_t bh = 0; bh < BH; ++bh) heads(bh, bh + 1);
+    });
   };
   dispatch_head_dims(Dk, Dv, run);
   return y;
@@ -656,28 +663,15 @@ struct C2Heads {
   // Below kHelperAttnWork (batch-1 sampling) no OpenMP region, as in the plain attention.
   template <class T, class F>
   void run(T* buf, int64_t per, F&& f) const {
-    const int64_t work = B * H * Tn * Tn * 2 * D(), BH = B * H;
+    const int64_t work = B * H * Tn * Tn * 2 * D();
     dispatch_head_dims(D(), D(), [&](auto d_tag, auto) {
-      auto one = [&](int64_t bh, T* w) {
-        const int64_t b = bh / H, h = bh % H;
-        f(d_tag, bh, b * Tn * 6 * m + h * p(), b * Tn * 2 * m + h * p(), w);
-      };
-      if (work < kHelperAttnWork) {
-        auto parts = [&](int part) {
-          T* w = buf ? buf + per * part : nullptr;
-          for (int64_t bh = part == 0 ? 0 : BH / 2; bh < (part == 0 ? BH / 2 : BH); ++bh)
-            one(bh, w);
-        };
-        if (work >= kHelperAttnMinWork && BH >= 2) {
-          run_in_two(PartsRef(parts));
-        } else {
-          parts(0);
-          parts(1);
+      for_heads(B * H, work, [&](int64_t bh0, int64_t bh1, int slot) {
+        T* w = buf ? buf + per * slot : nullptr;
+        for (int64_t bh = bh0; bh < bh1; ++bh) {
+          const int64_t b = bh / H, h = bh % H;
+          f(d_tag, bh, b * Tn * 6 * m + h * p(), b * Tn * 2 * m + h * p(), w);
         }
-        return;
-      }
-#pragma omp parallel for schedule(static) if (work >= kParallelAttnWork)
-      for (int64_t bh = 0; bh < BH; ++bh) one(bh, buf ? buf + per * omp_get_thread_num() : nullptr);
+      });
     });
   }
 };
