@@ -443,14 +443,8 @@ class CanInBowlEnv : public MobileEnv {
     out[12] = task_state_[5], out[13] = task_state_[6];
   }
   bool update_success() override {
-    using S = CanBowlSpec;
     const double* c = data_->xpos + 3 * can_;
-    const double* v = data_->qvel + can_v_;
-    const double dxy = std::hypot(c[0] - task_state_[2], c[1] - task_state_[3]);
-    const double bottom = c[2] - task_state_[6] - kTableTop;
-    bool ok = dxy < S::bowl_inner_radius - task_state_[5] + 0.005 &&
-              bottom < S::bowl_floor + 0.02 && data_->xmat[9 * can_ + 8] > 0.9 &&
-              std::hypot(v[0], v[1], v[2]) < 0.05;
+    bool ok = can_set_in_bowl();
     for (int h = 0; h < 2 && ok; ++h) {
       double p[3], r[9];
       tcp_world(h, p, r);
@@ -460,8 +454,35 @@ class CanInBowlEnv : public MobileEnv {
     rest = ok ? rest + control_dt() : 0.0;
     return rest >= 0.5 - 1e-9;
   }
+  // The stage the task is in, so that an episode's score (the largest reward of its steps) is
+  // the furthest stage it reached: 0.25 the can lifted (its bottom kLifted above the table),
+  // 0.5 the can's centre within the bowl's rim (the success test's horizontal condition) and
+  // off the table, 0.75 the can set in the bowl (the success test without the hands' distance
+  // and the 0.5 s of rest), 1 success. Distances and heights only: the same in a mirror twin.
+  double reward() const override {
+    if (success_) return 1.0;
+    if (can_set_in_bowl()) return 0.75;
+    const double bottom = can_bottom();
+    if (can_within_rim() && bottom > 0.5 * CanBowlSpec::bowl_floor) return 0.5;
+    return bottom > kLifted ? 0.25 : 0.0;
+  }
 
  private:
+  static constexpr double kLifted = 0.02;  // m
+  // The can's bottom above the table top (m), if upright.
+  double can_bottom() const { return data_->xpos[3 * can_ + 2] - task_state_[6] - kTableTop; }
+  bool can_within_rim() const {
+    const double* c = data_->xpos + 3 * can_;
+    const double dxy = std::hypot(c[0] - task_state_[2], c[1] - task_state_[3]);
+    return dxy < CanBowlSpec::bowl_inner_radius - task_state_[5] + 0.005;
+  }
+  // Inside the rim, on the bowl's floor, upright and at rest.
+  bool can_set_in_bowl() const {
+    const double* v = data_->qvel + can_v_;
+    return can_within_rim() && can_bottom() < CanBowlSpec::bowl_floor + 0.02 &&
+           data_->xmat[9 * can_ + 8] > 0.9 && std::hypot(v[0], v[1], v[2]) < 0.05;
+  }
+
   int table_ = -1, bowl_ = -1, can_ = -1, can_q_ = -1, can_v_ = -1;
 };
 

@@ -292,6 +292,56 @@ TEST(MobileEnv, ObjectSizesVaryAndTheModelFollows) {
   EXPECT_EQ(mc->model()->body_mass[box], me->model()->body_mass[box]);
 }
 
+// can_in_bowl's reward is the stage the task is in (lifted 0.25, over the bowl 0.5, set in it
+// 0.75, success 1): an expert episode starts at 0 and reaches the stages one after the other;
+// a can knocked over on the table scores 0.
+TEST(MobileEnv, CanInBowlRewardFollowsTheStages) {
+  auto env = make_env("can_in_bowl");
+  auto x = make_expert(*env);
+  std::vector<double> a(env->act_dim());
+  for (uint64_t seed : {3u, 4u}) {
+    env->reset(seed, MirrorSide::kE);
+    x->reset(*env, seed);
+    const double stages[] = {0.25, 0.5, 0.75, 1.0};
+    int first[4] = {-1, -1, -1, -1};
+    StepResult r;
+    double best = 0;
+    do {
+      x->act(*env, a.data());
+      r = env->step(a.data());
+      if (env->steps() == 1) {
+        EXPECT_EQ(r.reward, 0.0) << "seed " << seed;
+      }
+      best = std::max(best, r.reward);
+      for (int k = 0; k < 4; ++k)
+        if (first[k] < 0 && r.reward >= stages[k]) first[k] = env->steps();
+    } while (!r.done);
+    EXPECT_TRUE(r.success) << "seed " << seed;
+    EXPECT_EQ(best, 1.0);
+    for (int k = 0; k < 4; ++k) EXPECT_GT(first[k], 0) << "stage " << stages[k];
+    for (int k = 1; k < 4; ++k)
+      EXPECT_GT(first[k], first[k - 1]) << "stage " << stages[k] << ", seed " << seed;
+    std::printf(
+        "[ stages ] can_in_bowl seed %d: lifted at step %d, over the bowl %d, set in it %d, "
+        "success %d\n",
+        static_cast<int>(seed), first[0], first[1], first[2], first[3]);
+  }
+  // The can lying on its side on the table: no stage.
+  auto* me = dynamic_cast<mobile::MobileEnv*>(env.get());
+  ASSERT_NE(me, nullptr);
+  env->reset(5, MirrorSide::kE);
+  x->reset(*env, 5);
+  const int can_q = me->model()->jnt_qposadr[mj_name2id(me->model(), mjOBJ_JOINT, "can")];
+  double* q = me->mutable_data()->qpos + can_q;
+  q[2] = mobile::kTableTop + 0.035;                      // lying: about its radius up
+  q[3] = std::cos(M_PI / 4), q[4] = std::sin(M_PI / 4);  // 90 degrees about x
+  q[5] = q[6] = 0;
+  env->restore(env->snapshot());  // the derived quantities of the new pose
+  x->act(*env, a.data());
+  const StepResult lying = env->step(a.data());
+  EXPECT_EQ(lying.reward, 0.0);
+}
+
 // The experts on the varied starts: at least 95 % success in e over the first seeds
 // (SYMFLOW_EXPERT_SEEDS, default 20; the documented rates are over 100 in e and in g_r, whose
 // episodes are the mirror images). In cabinet_open wide, the base must drive in nearly every
