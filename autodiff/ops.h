@@ -115,6 +115,11 @@ Var<T> mean(Var<T> x, int axis);
 // numel, new shape; no copy (the result aliases x's value and gradient).
 template <class T>
 Var<T> reshape(Var<T> x, Shape shape);
+// A copy of x's value that no gradient flows through (PyTorch's x.detach(), copied into the
+// arena): backward stops here, x's own graph is left as it is. For losses that treat a
+// prediction as a fixed target, e.g. equivreg's consistency term with a stop-gradient.
+template <class T>
+Var<T> detach(Var<T> x);
 // 2-D transpose (M, N) -> (N, M).
 template <class T>
 Var<T> transpose(Var<T> x);

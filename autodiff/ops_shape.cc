@@ -1,4 +1,4 @@
-// Shape ops: reshape, transpose, concat, slice, index_select, gather_cols.
+// Shape ops: reshape, detach, transpose, concat, slice, index_select, gather_cols.
 #include <cstring>
 #include <string>
 
@@ -21,6 +21,14 @@ Var<T> reshape(Var<T> x, Shape shape) {
     fail("reshape", "cannot reshape " + x.shape().str() + " (" + std::to_string(x.numel()) +
                         " elements) to " + shape.str());
   return t.record_alias(Op::kReshape, shape, x, "reshape");
+}
+
+// ---- detach: a constant copy of x's value -------------------------------------------------------
+
+template <class T>
+Var<T> detach(Var<T> x) {
+  Tape<T>& t = detail::tape_of(x, "detach");
+  return t.constant(x.value(), x.shape());
 }
 
 // ---- transpose: swaps two axes. Payload: axis, axis2 = the axes (in x's rank) ------------------
@@ -326,6 +334,7 @@ void detail::bw_gather_cols(Tape<T>& t, const Node<T>& n) {
 
 #define SYMFLOW_INSTANTIATE(T)                                                               \
   template Var<T> reshape<T>(Var<T>, Shape);                                                 \
+  template Var<T> detach<T>(Var<T>);                                                         \
   template Var<T> transpose<T>(Var<T>);                                                      \
   template Var<T> transpose<T>(Var<T>, int, int);                                            \
   template Var<T> concat<T>(std::span<const Var<T>>, int);                                   \

@@ -264,6 +264,11 @@ nlohmann::json to_json(const TrainConfig& c) {
   if (c.arch == "transformer") {
     SYMFLOW_FM_TRANSFORMER_FIELDS(X)
   }
+  // Only when set, so every run made before the field existed keeps its config.json (and
+  // resumes).
+  if (c.equivreg_stop_grad) {
+    X(equivreg_stop_grad)
+  }
 #undef X
   return j;
 }
@@ -348,6 +353,7 @@ TrainConfig train_config_from_json(const nlohmann::json& j, TrainConfig c) {
   }
     SYMFLOW_FM_CONFIG_FIELDS(X)
     SYMFLOW_FM_TRANSFORMER_FIELDS(X)
+    X(equivreg_stop_grad)
 #undef X
     throw std::invalid_argument("train config: unknown field '" + key + "'");
   }

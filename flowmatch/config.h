@@ -37,6 +37,11 @@ struct TrainConfig {
   // equivreg: weight of the consistency term  lambda ||g v(a, x, k) - v(g a, g x, k)||^2 (mean
   // over elements, like the flow-matching term). 1 puts both terms on the same scale.
   double equivreg_lambda = 1.0;
+  // equivreg: false (the paper's loss) lets the consistency term's gradient reach both sides,
+  // v(a, x, k) and v(g a, g x, k); true stops it at the first, g v(a, x, k) is a fixed target
+  // for the mirrored prediction, so the term never pulls the fit at the demonstrated states
+  // towards the mirrored one (an ablation, docs/results.md). Written to JSON only when true.
+  bool equivreg_stop_grad = false;
   // equivnet: "emlp" = an equivariant MLP (equivariance/layers.h) on [obs, a, emb(k)] with the
   // task's representations in and out; "average" = the MLP symmetrised over C2,
   //   v(a, x, k) = 1/2 (f(a, x, k) + g f(g a, g x, k)), exactly equivariant for any f.

@@ -254,7 +254,7 @@ double Trainer::record_loss(const Batch& b, bool with_reg) {
   ad::Var<float> v = ad::slice(v2, 0, 0, B), vg = ad::slice(v2, 0, B, B);
   ad::Var<float> fm_loss = ad::mse(v, target);
   // ||g v(a, x, k) - v(g a, g x, k)||^2
-  ad::Var<float> eq_loss = ad::mse(apply_rep(v, m.chunk_rep()), vg);
+  ad::Var<float> eq_loss = consistency_loss(v, vg, m.chunk_rep(), cfg_.equivreg_stop_grad);
   ad::Var<float> loss = ad::add(fm_loss, ad::scale(eq_loss, cfg_.equivreg_lambda));
   loss_var_ = loss;
   last_fm_ = tape_.item(fm_loss);

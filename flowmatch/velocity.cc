@@ -23,6 +23,11 @@ ad::Var<float> apply_rep(ad::Var<float> x, const eq::SignedPerm& p) {
   return ad::gather_cols(x, std::span<const int32_t>(perm), std::span<const int8_t>(p.sign));
 }
 
+ad::Var<float> consistency_loss(ad::Var<float> v, ad::Var<float> vg, const eq::SignedPerm& g,
+                                bool stop_grad) {
+  return ad::mse(apply_rep(stop_grad ? ad::detach(v) : v, g), vg);
+}
+
 MLPVelocity::MLPVelocity(int obs_size, int chunk_size, const TrainConfig& c, nn::Rng& rng)
     : film_(c.film),
       clean_(c.output == "clean"),

@@ -106,4 +106,10 @@ ad::Var<float> clean_to_velocity(ad::Var<float> a1_hat, ad::Var<float> a, ad::Va
 // Applies a signed permutation to every row of x (..., D) on the tape.
 ad::Var<float> apply_rep(ad::Var<float> x, const eq::SignedPerm& p);
 
+// equivreg's consistency term mean((g v - vg)^2) of the velocities v = v(a, x, k) and
+// vg = v(g a, g x, k) (B, C), g the chunk's representation. With stop_grad no gradient flows
+// into v (TrainConfig::equivreg_stop_grad).
+ad::Var<float> consistency_loss(ad::Var<float> v, ad::Var<float> vg, const eq::SignedPerm& g,
+                                bool stop_grad);
+
 }  // namespace symflow::fm

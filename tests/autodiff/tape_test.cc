@@ -87,6 +87,21 @@ TEST(Tape, InputsAndConstantsGetNoGradient) {
   EXPECT_FLOAT_EQ(w.grad[2], 6.f);
 }
 
+// detach: the same values, and backward stops there; the graph under it keeps its own gradient.
+TEST(Tape, DetachCopiesTheValueAndStopsTheGradient) {
+  Tape<double> t;
+  Param<double> w("w", {3});
+  randomize(w, 7);
+  Var<double> x = square(t.param(w));
+  Var<double> d = detach(x);
+  EXPECT_FALSE(t.requires_grad(d));
+  EXPECT_NE(d.value(), x.value()) << "a copy, not an alias";
+  for (int e = 0; e < 3; ++e) EXPECT_EQ(d.value()[e], x.value()[e]);
+  // y = sum(x * detach(x)): dy/dw = 2 w * x (only the first factor), not 4 w * x.
+  t.backward(sum(mul(x, d)));
+  for (int e = 0; e < 3; ++e) EXPECT_NEAR(w.grad[e], 2 * w.value[e] * x.value()[e], 1e-12) << e;
+}
+
 TEST(Tape, ParamLeafPointsAtParamStorage) {
   Tape<float> t;
   Param<float> w("w", {2, 2});

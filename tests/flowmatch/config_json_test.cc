@@ -76,6 +76,22 @@ TEST(ConfigJson, EveryPresetReadsBackUnchanged) {
   }
 }
 
+// equivreg_stop_grad is written only when set (configs made before it existed are unchanged,
+// and their runs resume) and reads back either way.
+TEST(ConfigJson, StopGradIsWrittenOnlyWhenSet) {
+  fm::TrainConfig c = fm::TrainConfig::preset("quick");
+  c.method = fm::Method::kEquivReg;
+  EXPECT_FALSE(fm::to_json(c).contains("equivreg_stop_grad"));
+  c.equivreg_stop_grad = true;
+  const json j = fm::to_json(c);
+  ASSERT_TRUE(j.contains("equivreg_stop_grad"));
+  EXPECT_TRUE(fm::train_config_from_json(j).equivreg_stop_grad);
+  EXPECT_FALSE(fm::train_config_from_json(json{{"equivreg_stop_grad", false}}).equivreg_stop_grad);
+  EXPECT_NE(error_of({{"equivreg_stop_grad", 1}})
+                .find("field 'equivreg_stop_grad': expected true or false"),
+            std::string::npos);
+}
+
 // The networks of the presets (docs/flowmatch.md "The default networks"): every task but Push-T
 // trains the transformer pair, Push-T its MLP recipe, no task the struct's MLP; an "arch" picks
 // that network's own preset (the MLP's 10000 steps at quick, not the transformer's 4000).

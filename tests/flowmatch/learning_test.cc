@@ -342,6 +342,58 @@ TEST(Trainer, ValidationKeepsTheLastStepsLossParts) {
   EXPECT_EQ(t.last_eq_loss(), eq);
 }
 
+// equivreg's consistency term mean((g v - vg)^2) over N entries: d/dvg = -2/N (g v - vg) either
+// way; d/dv = 2/N g^T (g v - vg) (g^T = g for an involution), or 0 with the stop-gradient.
+TEST(EquivReg, ConsistencyLossStopsTheGradientAtTheUnmirroredSide) {
+  eq::SignedPerm g;
+  g.perm = {1, 0, 3, 2};
+  g.sign = {1, 1, -1, -1};
+  const float v0[8] = {0.3f, -1.2f, 0.7f, 2.0f, -0.4f, 0.9f, 1.5f, -0.8f};
+  const float vg0[8] = {-1.0f, 0.2f, 0.5f, -0.6f, 1.1f, 0.0f, -0.3f, 0.4f};
+  for (bool stop : {false, true}) {
+    ad::Tape<float> t;
+    ad::Var<float> v = t.input(v0, {2, 4}, true), vg = t.input(vg0, {2, 4}, true);
+    ad::Var<float> loss = fm::consistency_loss(v, vg, g, stop);
+    double want = 0;
+    float r[8];  // g v - vg
+    for (int b = 0; b < 2; ++b) {
+      g.apply(v0 + 4 * b, r + 4 * b);
+      for (int c = 0; c < 4; ++c) r[4 * b + c] -= vg0[4 * b + c];
+    }
+    for (float e : r) want += double(e) * e / 8;
+    EXPECT_NEAR(t.item(loss), want, 1e-6) << stop;
+    t.backward(loss);
+    for (int b = 0; b < 2; ++b) {
+      float gr[4];  // g^T r = g r
+      g.apply(r + 4 * b, gr);
+      for (int c = 0; c < 4; ++c) {
+        EXPECT_NEAR(vg.grad()[4 * b + c], -2.0f / 8 * r[4 * b + c], 1e-6) << stop;
+        EXPECT_NEAR(v.grad()[4 * b + c], stop ? 0.0f : 2.0f / 8 * gr[c], 1e-6) << stop;
+      }
+    }
+  }
+}
+
+// TrainConfig::equivreg_stop_grad reaches the trainer: the same first loss (the forward pass is
+// the same) with another gradient, and other weights a few steps on.
+TEST(EquivReg, StopGradTrainsOtherWeightsFromTheSameLoss) {
+  fm::DemoDataset ds = bimodal_dataset(400, -1, 1, 3);
+  fm::TrainConfig c = toy_config(fm::Method::kEquivReg);
+  c.width = 16;
+  fm::TrainConfig s = c;
+  s.equivreg_stop_grad = true;
+  fm::Trainer a(c, ds), b(s, ds), a2(c, ds);
+  EXPECT_EQ(a.step(), b.step());
+  a2.step();
+  EXPECT_EQ(a.last_eq_loss(), b.last_eq_loss());
+  ASSERT_GT(a.last_eq_loss(), 0);
+  EXPECT_NE(a.last_grad_norm(), b.last_grad_norm());
+  EXPECT_EQ(a.last_grad_norm(), a2.last_grad_norm());
+  for (int i = 0; i < 3; ++i) a.step(), b.step(), a2.step();
+  EXPECT_NE(a.parameter_hash(), b.parameter_hash());
+  EXPECT_EQ(a.parameter_hash(), a2.parameter_hash()) << "the same config trains the same weights";
+}
+
 // A run resumed after its last step (killed while it was being evaluated, say) has nothing to
 // train and reports the loss and validation loss it logged, not zeros.
 TEST(Trainer, ResumeAfterTheLastStepReportsTheLoggedLosses) {
