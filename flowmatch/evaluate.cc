@@ -16,10 +16,13 @@
 namespace symflow::fm {
 
 nlohmann::json EvalResult::to_json() const {
-  return {{"episodes", episodes},     {"successes", successes}, {"success_rate", success_rate},
-          {"std_error", std_error},   {"ci95_low", ci_low},     {"ci95_high", ci_high},
-          {"mean_steps", mean_steps}, {"success", success},     {"steps", steps},
-          {"mean_score", mean_score}, {"score", score}};
+  nlohmann::json j = {
+      {"episodes", episodes},     {"successes", successes}, {"success_rate", success_rate},
+      {"std_error", std_error},   {"ci95_low", ci_low},     {"ci95_high", ci_high},
+      {"mean_steps", mean_steps}, {"success", success},     {"steps", steps},
+      {"mean_score", mean_score}, {"score", score}};
+  if (!diagnostics.empty()) j["diagnostics"] = diagnostics;
+  return j;
 }
 
 EvalResult EvalResult::from_json(const nlohmann::json& j) {
@@ -35,6 +38,8 @@ EvalResult EvalResult::from_json(const nlohmann::json& j) {
   r.success = j.at("success").get<std::vector<uint8_t>>();
   r.steps = j.at("steps").get<std::vector<int>>();
   r.score = j.at("score").get<std::vector<double>>();
+  if (j.contains("diagnostics"))
+    r.diagnostics = j.at("diagnostics").get<std::map<std::string, std::vector<double>>>();
   return r;
 }
 
@@ -105,19 +110,28 @@ struct Rollout {
       success = success || env->success();
     }
   }
-  void write(EvalResult& r, int i) const {
+  // Episode i's outcome and the environment's diagnostics at its end into r (whose diagnostics
+  // start_result sized: at() only, so that threads writing other episodes never race).
+  void write(EvalResult& r, int i) {
     r.success[i] = success;
     r.steps[i] = t;
     r.score[i] = best;
+    const std::vector<std::string> names = env->diagnostic_names();
+    diag.assign(names.size(), 0.0);
+    env->diagnostics(diag.data());
+    for (size_t k = 0; k < names.size(); ++k) r.diagnostics.at(names[k])[size_t(i)] = diag[k];
   }
+  std::vector<double> diag;
 };
 
-void start_result(EvalResult& r, int episodes) {
+void start_result(EvalResult& r, int episodes, const sims::Env& prototype) {
   r = EvalResult{};
   r.episodes = episodes;
   r.success.assign(episodes, 0);
   r.steps.assign(episodes, 0);
   r.score.assign(episodes, 0.0);
+  for (const std::string& name : prototype.diagnostic_names())
+    r.diagnostics[name].assign(size_t(episodes), 0.0);
 }
 
 void finish_result(EvalResult& r) {
@@ -177,7 +191,7 @@ EvalResult evaluate(std::shared_ptr<const PolicyModel> model, const sims::Env& p
   if (o.episodes < 1) throw std::invalid_argument("evaluate: episodes must be >= 1");
   check_dims(*model, prototype, "evaluate");
   EvalResult r;
-  start_result(r, o.episodes);
+  start_result(r, o.episodes, prototype);
   const bool mirror_noise = o.mirror_noise && o.config == sims::MirrorSide::kGr;
   for_episodes(model, prototype, o.episodes, o.threads, 1,
                [&](int i, auto& envs, auto& policies) {
@@ -203,8 +217,8 @@ TwinEvalResult evaluate_twins(std::shared_ptr<const PolicyModel> model, const si
   const eq::SignedPerm g_obs = prototype.obs_reflection(), g_act = prototype.act_reflection();
   TwinEvalResult r;
   r.twins.tolerance = o.tolerance;
-  start_result(r.e, o.episodes);
-  start_result(r.gr, o.episodes);
+  start_result(r.e, o.episodes, prototype);
+  start_result(r.gr, o.episodes, prototype);
   TwinAgreement& tw = r.twins;
   tw.obs_deviation.assign(o.episodes, 0.0);
   tw.act_deviation.assign(o.episodes, 0.0);

@@ -18,6 +18,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -53,6 +54,9 @@ struct EvalResult {
   std::vector<uint8_t> success;  // per episode
   std::vector<int> steps;        // per episode
   std::vector<double> score;     // per episode
+  // The environment's diagnostics (sims::Env::diagnostic_names) at the end of every episode,
+  // by name; empty for a task that has none (and then left out of the JSON).
+  std::map<std::string, std::vector<double>> diagnostics;
   nlohmann::json to_json() const;
   // The inverse of to_json() (extra keys, e.g. "config" and "seed", are ignored). Throws
   // nlohmann::json::exception naming a missing or mistyped key.

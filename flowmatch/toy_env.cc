@@ -60,6 +60,10 @@ bool ToyReachEnv::success() const {
   return std::hypot(agent_[0] - goal_[0], agent_[1] - goal_[1]) < 0.05;
 }
 
+void ToyReachEnv::diagnostics(double* out) const {
+  out[0] = std::hypot(agent_[0] - goal_[0], agent_[1] - goal_[1]);
+}
+
 std::vector<double> ToyReachEnv::snapshot() const {
   return {agent_[0], agent_[1], goal_[0], goal_[1], double(steps_)};
 }

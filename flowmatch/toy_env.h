@@ -39,6 +39,9 @@ class ToyReachEnv : public sims::Env {
   std::vector<double> mirror_state(const std::vector<double>& state) const override;
   std::unique_ptr<sims::Env> clone() const override;
   sims::Image render(int width, int height) const override;
+  // The agent's distance from the goal.
+  std::vector<std::string> diagnostic_names() const override { return {"goal_distance"}; }
+  void diagnostics(double* out) const override;
 
  private:
   std::vector<std::string> obs_names_, act_names_;

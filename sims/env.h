@@ -65,6 +65,13 @@ class Env {
 
   virtual std::unique_ptr<Env> clone() const = 0;
   virtual Image render(int width, int height) const = 0;
+
+  // Named numbers about the current state for the analysis of failures, which an evaluation
+  // reads at the end of every episode (fm::EvalResult::diagnostics), e.g. can_in_bowl's tilt of
+  // the can. Distances and angles only, so that a mirror twin's values equal its e episode's.
+  // Default: none.
+  virtual std::vector<std::string> diagnostic_names() const { return {}; }
+  virtual void diagnostics(double* /*out*/) const {}  // out (diagnostic_names().size())
 };
 
 // A scripted expert with privileged access to its task. reset() is called after Env::reset().

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 
 #include "sims/registry.h"
@@ -393,10 +394,10 @@ class CanInBowlEnv : public MobileEnv {
     return p;
   }
   // [table x, y, bowl x, y, seconds the can has rested in the bowl, released; can radius,
-  //  half height, mass]
+  //  half height, mass; the can's initial x, y (for diagnostics())]
   eq::SignedPerm task_state_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(8);
-    p.sign[1] = p.sign[3] = -1;
+    eq::SignedPerm p = eq::SignedPerm::identity(10);
+    p.sign[1] = p.sign[3] = p.sign[9] = -1;
     return p;
   }
   // The base stays (the real-robot analog); the torso starts 15-25 cm up and every arm joint
@@ -416,6 +417,7 @@ class CanInBowlEnv : public MobileEnv {
     q[1] = 0.30 + uniform(rng, -0.04, 0.04);
     q[2] = kTableTop + task_state_[6] + 5e-4;
     yaw_quat(uniform(rng, -0.4, 0.4), q + 3);
+    task_state_[8] = q[0], task_state_[9] = q[1];
   }
   void apply_task_state() override {
     set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
@@ -465,6 +467,24 @@ class CanInBowlEnv : public MobileEnv {
     const double bottom = can_bottom();
     if (can_within_rim() && bottom > 0.5 * CanBowlSpec::bowl_floor) return 0.5;
     return bottom > kLifted ? 0.25 : 0.0;
+  }
+  // Where an episode that never lifted the can stopped: tipped over (tilt near 90 degrees),
+  // pushed away, or left standing with the hands beside it.
+  std::vector<std::string> diagnostic_names() const override {
+    return {"can_tilt_deg", "can_moved_m", "hand_can_m"};
+  }
+  // The can axis' angle from the vertical, its centre's horizontal distance from where the
+  // episode started it, the nearest tool centre point's distance from its centre.
+  void diagnostics(double* out) const override {
+    const double* c = data_->xpos + 3 * can_;
+    out[0] = std::acos(std::clamp(data_->xmat[9 * can_ + 8], -1.0, 1.0)) * 180.0 / M_PI;
+    out[1] = std::hypot(c[0] - task_state_[8], c[1] - task_state_[9]);
+    out[2] = std::numeric_limits<double>::infinity();
+    for (int h = 0; h < 2; ++h) {
+      double p[3], r[9];
+      tcp_world(h, p, r);
+      out[2] = std::min(out[2], std::hypot(p[0] - c[0], p[1] - c[1], p[2] - c[2]));
+    }
   }
 
  private:

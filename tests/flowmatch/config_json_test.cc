@@ -228,10 +228,14 @@ TEST(EvalResultJson, RoundTripsEveryFieldAndNamesAMissingKey) {
   r.success = {1, 0, 1};
   r.steps = {90, 150, 64};
   r.score = {1.0, 0.4375, 1.0};
+  EXPECT_FALSE(r.to_json().contains("diagnostics")) << "written only when the task has some";
+  r.diagnostics["can_tilt_deg"] = {2.5, 88.0, 1.0};
+  r.diagnostics["hand_can_m"] = {0.01, 0.2, 0.03};
   nlohmann::json j = r.to_json();
   j["config"] = "g_r";  // extra keys of the metrics records are ignored
   const symflow::fm::EvalResult back = symflow::fm::EvalResult::from_json(j);
   EXPECT_EQ(back.to_json(), r.to_json());
+  EXPECT_EQ(back.diagnostics, r.diagnostics);
   j.erase("mean_score");
   try {
     symflow::fm::EvalResult::from_json(j);

@@ -89,6 +89,8 @@ TEST(EvalThreads, CleanOutputEpisodesIdenticalAtOneAndTwoThreads) {
     EXPECT_EQ(r1.success, r2.success);
     EXPECT_EQ(r1.steps, r2.steps);
     EXPECT_EQ(r1.score, r2.score);  // bit for bit: each episode's arithmetic is its own
+    EXPECT_EQ(r1.diagnostics, r2.diagnostics);
+    ASSERT_EQ(r1.diagnostics.at("goal_distance").size(), size_t(eo.episodes));
     // Not vacuous: the episodes differ from one another (a policy that does the same thing in
     // every episode, or an evaluation that ran none, would make the comparison trivial).
     const auto [lo, hi] = std::minmax_element(r1.score.begin(), r1.score.end());

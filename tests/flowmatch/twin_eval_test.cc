@@ -67,6 +67,14 @@ TEST(TwinEval, EquivariantPoliciesRollOutMirrorImagesPlainOnesDoNot) {
       EXPECT_EQ(tw.outcomes_agree, o.episodes);
       EXPECT_EQ(r.e.steps, r.gr.steps);
       for (int d : tw.diverged_at) EXPECT_EQ(d, -1);
+      // The environment's diagnostics at each episode's end, the same in the mirror twin.
+      const std::vector<double>& de = r.e.diagnostics.at("goal_distance");
+      const std::vector<double>& dg = r.gr.diagnostics.at("goal_distance");
+      ASSERT_EQ(de.size(), size_t(o.episodes));
+      ASSERT_EQ(dg.size(), size_t(o.episodes));
+      for (int i = 0; i < o.episodes; ++i) EXPECT_NEAR(de[i], dg[i], 1e-5) << i;
+      EXPECT_LT(*std::min_element(de.begin(), de.end()), *std::max_element(de.begin(), de.end()))
+          << "every episode ended at the same distance";
     } else {
       EXPECT_GT(obs_dev, 1e-2);
       EXPECT_LT(tw.trajectories_agree, o.episodes);
@@ -122,6 +130,8 @@ TEST(TwinEval, TwinsAreTheSeparateEvaluations) {
       EXPECT_EQ(r.gr.success, gr.success);
       EXPECT_EQ(r.gr.steps, gr.steps);
       EXPECT_EQ(r.gr.score, gr.score);
+      EXPECT_EQ(r.e.diagnostics, e.diagnostics);
+      EXPECT_EQ(r.gr.diagnostics, gr.diagnostics);
       EXPECT_DOUBLE_EQ(r.gr.success_rate, gr.success_rate);
       EXPECT_DOUBLE_EQ(r.gr.ci_low, gr.ci_low);
       // Round trip through the cell files' JSON.

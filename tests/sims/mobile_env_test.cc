@@ -342,6 +342,49 @@ TEST(MobileEnv, CanInBowlRewardFollowsTheStages) {
   EXPECT_EQ(lying.reward, 0.0);
 }
 
+// can_in_bowl's diagnostics say where an episode left the can: standing where it started at
+// reset (the same in the mirror twin), in the bowl after the expert's episode, on its side when
+// tipped over.
+TEST(MobileEnv, CanInBowlDiagnosticsSayWhereTheCanIs) {
+  auto env = make_env("can_in_bowl");
+  auto twin = make_env("can_in_bowl");
+  const std::vector<std::string> names = env->diagnostic_names();
+  ASSERT_EQ(names, (std::vector<std::string>{"can_tilt_deg", "can_moved_m", "hand_can_m"}));
+  std::vector<double> d(names.size()), dg(names.size());
+  env->reset(3, MirrorSide::kE);
+  twin->reset(3, MirrorSide::kGr);
+  env->diagnostics(d.data());
+  twin->diagnostics(dg.data());
+  EXPECT_LT(d[0], 1.0);
+  EXPECT_LT(d[1], 1e-3);
+  EXPECT_GT(d[2], 0.1) << "the hands start away from the can";
+  for (size_t k = 0; k < d.size(); ++k) EXPECT_NEAR(d[k], dg[k], 1e-9) << names[k];
+  auto x = make_expert(*env);
+  x->reset(*env, 3);
+  std::vector<double> a(env->act_dim());
+  StepResult r;
+  do {
+    x->act(*env, a.data());
+    r = env->step(a.data());
+  } while (!r.done);
+  ASSERT_TRUE(r.success);
+  env->diagnostics(d.data());
+  EXPECT_LT(d[0], 25.0) << "set upright in the bowl";
+  EXPECT_GT(d[1], 0.15) << "carried from its start (0.3 m from the bowl's side) into the bowl";
+  EXPECT_GT(d[2], 0.07) << "released: the success test keeps the hands 7 cm away";
+  auto* me = dynamic_cast<mobile::MobileEnv*>(env.get());
+  ASSERT_NE(me, nullptr);
+  env->reset(4, MirrorSide::kE);
+  const int can_q = me->model()->jnt_qposadr[mj_name2id(me->model(), mjOBJ_JOINT, "can")];
+  double* q = me->mutable_data()->qpos + can_q;
+  q[2] = mobile::kTableTop + 0.035;
+  q[3] = std::cos(M_PI / 4), q[4] = std::sin(M_PI / 4), q[5] = q[6] = 0;  // 90 degrees about x
+  env->restore(env->snapshot());
+  env->diagnostics(d.data());
+  EXPECT_NEAR(d[0], 90.0, 1e-6);
+  EXPECT_LT(d[1], 1e-3) << "tipped where it stood";
+}
+
 // The experts on the varied starts: at least 95 % success in e over the first seeds
 // (SYMFLOW_EXPERT_SEEDS, default 20; the documented rates are over 100 in e and in g_r, whose
 // episodes are the mirror images). In cabinet_open wide, the base must drive in nearly every
