@@ -112,16 +112,15 @@ struct Rollout {
   }
   // Episode i's outcome and the environment's diagnostics at its end into r (whose diagnostics
   // start_result sized: at() only, so that threads writing other episodes never race).
-  void write(EvalResult& r, int i) {
+  void write(EvalResult& r, int i) const {
     r.success[i] = success;
     r.steps[i] = t;
     r.score[i] = best;
     const std::vector<std::string> names = env->diagnostic_names();
-    diag.assign(names.size(), 0.0);
+    std::vector<double> diag(names.size());
     env->diagnostics(diag.data());
     for (size_t k = 0; k < names.size(); ++k) r.diagnostics.at(names[k])[size_t(i)] = diag[k];
   }
-  std::vector<double> diag;
 };
 
 void start_result(EvalResult& r, int episodes, const sims::Env& prototype) {

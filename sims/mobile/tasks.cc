@@ -445,13 +445,7 @@ class CanInBowlEnv : public MobileEnv {
     out[12] = task_state_[5], out[13] = task_state_[6];
   }
   bool update_success() override {
-    const double* c = data_->xpos + 3 * can_;
-    bool ok = can_set_in_bowl();
-    for (int h = 0; h < 2 && ok; ++h) {
-      double p[3], r[9];
-      tcp_world(h, p, r);
-      if (std::hypot(p[0] - c[0], p[1] - c[1], p[2] - c[2]) < 0.07) ok = false;
-    }
+    const bool ok = can_set_in_bowl() && nearest_hand() >= 0.07;
     double& rest = task_state_[4];
     rest = ok ? rest + control_dt() : 0.0;
     return rest >= 0.5 - 1e-9;
@@ -479,15 +473,21 @@ class CanInBowlEnv : public MobileEnv {
     const double* c = data_->xpos + 3 * can_;
     out[0] = std::acos(std::clamp(data_->xmat[9 * can_ + 8], -1.0, 1.0)) * 180.0 / M_PI;
     out[1] = std::hypot(c[0] - task_state_[8], c[1] - task_state_[9]);
-    out[2] = std::numeric_limits<double>::infinity();
-    for (int h = 0; h < 2; ++h) {
-      double p[3], r[9];
-      tcp_world(h, p, r);
-      out[2] = std::min(out[2], std::hypot(p[0] - c[0], p[1] - c[1], p[2] - c[2]));
-    }
+    out[2] = nearest_hand();
   }
 
  private:
+  // The nearest tool centre point's distance from the can's centre (m).
+  double nearest_hand() const {
+    const double* c = data_->xpos + 3 * can_;
+    double d = std::numeric_limits<double>::infinity();
+    for (int h = 0; h < 2; ++h) {
+      double p[3], r[9];
+      tcp_world(h, p, r);
+      d = std::min(d, std::hypot(p[0] - c[0], p[1] - c[1], p[2] - c[2]));
+    }
+    return d;
+  }
   static constexpr double kLifted = 0.02;  // m
   // The can's bottom above the table top (m), if upright.
   double can_bottom() const { return data_->xpos[3 * can_ + 2] - task_state_[6] - kTableTop; }

@@ -31,6 +31,18 @@ double mirror_deviation(const Env& e, const Env& g) {
   return d;
 }
 
+// can_in_bowl's can lying on its side where it stands (90 degrees about x, its centre about its
+// radius above the table).
+void lay_can_on_its_side(Env& env) {
+  auto* me = dynamic_cast<mobile::MobileEnv*>(&env);
+  ASSERT_NE(me, nullptr);
+  const int can_q = me->model()->jnt_qposadr[mj_name2id(me->model(), mjOBJ_JOINT, "can")];
+  double* q = me->mutable_data()->qpos + can_q;
+  q[2] = mobile::kTableTop + 0.035;
+  q[3] = std::cos(M_PI / 4), q[4] = std::sin(M_PI / 4), q[5] = q[6] = 0;
+  env.restore(env.snapshot());  // the derived quantities of the new pose
+}
+
 TEST(MobileEnv, NamesAndReflectionsAreConsistent) {
   for (const Case& c : kCases) {
     auto env = make_env(c.task, c.variant);
@@ -327,16 +339,9 @@ TEST(MobileEnv, CanInBowlRewardFollowsTheStages) {
         static_cast<int>(seed), first[0], first[1], first[2], first[3]);
   }
   // The can lying on its side on the table: no stage.
-  auto* me = dynamic_cast<mobile::MobileEnv*>(env.get());
-  ASSERT_NE(me, nullptr);
   env->reset(5, MirrorSide::kE);
   x->reset(*env, 5);
-  const int can_q = me->model()->jnt_qposadr[mj_name2id(me->model(), mjOBJ_JOINT, "can")];
-  double* q = me->mutable_data()->qpos + can_q;
-  q[2] = mobile::kTableTop + 0.035;                      // lying: about its radius up
-  q[3] = std::cos(M_PI / 4), q[4] = std::sin(M_PI / 4);  // 90 degrees about x
-  q[5] = q[6] = 0;
-  env->restore(env->snapshot());  // the derived quantities of the new pose
+  lay_can_on_its_side(*env);
   x->act(*env, a.data());
   const StepResult lying = env->step(a.data());
   EXPECT_EQ(lying.reward, 0.0);
@@ -372,14 +377,8 @@ TEST(MobileEnv, CanInBowlDiagnosticsSayWhereTheCanIs) {
   EXPECT_LT(d[0], 25.0) << "set upright in the bowl";
   EXPECT_GT(d[1], 0.15) << "carried from its start (0.3 m from the bowl's side) into the bowl";
   EXPECT_GT(d[2], 0.07) << "released: the success test keeps the hands 7 cm away";
-  auto* me = dynamic_cast<mobile::MobileEnv*>(env.get());
-  ASSERT_NE(me, nullptr);
   env->reset(4, MirrorSide::kE);
-  const int can_q = me->model()->jnt_qposadr[mj_name2id(me->model(), mjOBJ_JOINT, "can")];
-  double* q = me->mutable_data()->qpos + can_q;
-  q[2] = mobile::kTableTop + 0.035;
-  q[3] = std::cos(M_PI / 4), q[4] = std::sin(M_PI / 4), q[5] = q[6] = 0;  // 90 degrees about x
-  env->restore(env->snapshot());
+  lay_can_on_its_side(*env);
   env->diagnostics(d.data());
   EXPECT_NEAR(d[0], 90.0, 1e-6);
   EXPECT_LT(d[1], 1e-3) << "tipped where it stood";
