@@ -505,6 +505,23 @@ bool is_placeholder(const std::vector<CellResult>& cells) {
   return cells.empty();
 }
 
+// The group of g's data whose method is `method`, if its cells pair with g's episode for
+// episode (the same training seeds, so the same evaluation episodes, and as many of them);
+// nullptr for g itself, a missing or placeholder group, or cells that do not pair.
+const StatGroup* paired_group(const std::vector<StatGroup>& groups, const StatGroup& g,
+                              const std::string& method) {
+  if (g.method == method) return nullptr;
+  const StatGroup* ref = nullptr;
+  for (const StatGroup& h : groups)
+    if (h.data == g.data && h.method == method && !is_placeholder(h.cells)) ref = &h;
+  if (!ref || ref->cells.size() != g.cells.size()) return nullptr;
+  for (size_t i = 0; i < g.cells.size(); ++i)
+    if (ref->cells[i].spec.seed != g.cells[i].spec.seed ||
+        ref->cells[i].e.episodes != g.cells[i].e.episodes)
+      return nullptr;
+  return ref;
+}
+
 }  // namespace
 
 Table statistics_table(const std::vector<StatGroup>& groups) {
@@ -518,6 +535,8 @@ Table statistics_table(const std::vector<StatGroup>& groups) {
               "score e / g_r, Wilcoxon p",
               "vs baseline in e: method only / baseline only, p",
               "vs baseline in g_r: method only / baseline only, p",
+              "vs symaug in e: method only / symaug only, p",
+              "vs symaug in g_r: method only / symaug only, p",
               "twins: outcomes agree",
               "twins: trajectories agree",
               "twins: median max obs deviation"};
@@ -540,19 +559,10 @@ Table statistics_table(const std::vector<StatGroup>& groups) {
       row.push_back(fixed(me, 3) + " / " + fixed(mg, 3) + ", p = " +
                     p_value(stats::wilcoxon_signed_rank_p(se, sg)));
     }
-    const StatGroup* base = nullptr;
-    for (const StatGroup& h : groups)
-      if (h.data == g.data && h.method == "baseline" && !is_placeholder(h.cells)) base = &h;
-    bool same_seeds = base && base != &g && base->cells.size() == g.cells.size();
-    for (size_t i = 0; same_seeds && i < g.cells.size(); ++i)
-      same_seeds = base->cells[i].spec.seed == g.cells[i].spec.seed &&
-                   base->cells[i].e.episodes == g.cells[i].e.episodes;
-    if (same_seeds) {
-      row.push_back(mcnemar_cell(e, pooled(base->cells, false)));
-      row.push_back(mcnemar_cell(gr, pooled(base->cells, true)));
-    } else {
-      row.push_back("-");
-      row.push_back("-");
+    for (const char* reference : {"baseline", "symaug"}) {
+      const StatGroup* ref = paired_group(groups, g, reference);
+      row.push_back(ref ? mcnemar_cell(e, pooled(ref->cells, false)) : "-");
+      row.push_back(ref ? mcnemar_cell(gr, pooled(ref->cells, true)) : "-");
     }
     int outcomes = 0, trajectories = 0, n = 0;
     std::vector<double> dev;

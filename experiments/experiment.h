@@ -218,7 +218,9 @@ struct StatGroup {
 //    episode scores (stats::wilcoxon_signed_rank_p; Push-T's coverage score);
 //  - the exact McNemar test of the method against the group of the same data whose method is
 //    "baseline", in e and in g_r, over the pairs (seed, episode): both policies of a seed meet
-//    the same episodes (Budget::eval_seed);
+//    the same episodes (Budget::eval_seed); and the same against "symaug", the paper's claim
+//    of extra gains of equivreg and equivnet over augmentation alone ("-" where the reference
+//    group is the row itself, missing, or on other seeds);
 //  - the twins' agreement: episodes whose outcomes agree, whose trajectories stay within the
 //    tolerance, and the median over episodes of the largest observation deviation.
 // A group whose cells are placeholders (another rank's) is skipped.

@@ -228,13 +228,16 @@ TEST_F(ReproduceSmoke, Table1) {
           root() / "table1" / "runs" / "cabinet_open-default-e-3" / "baseline" / "seed0", r,
           b.eval_episodes);
   // The statistics: a row per (task, method), pooled over the seeds' episodes; the baseline
-  // has no comparison with itself, every other method one.
+  // and symaug have no comparison with themselves, every other method one with each.
   const auto stats =
       nlohmann::json::parse(slurp((root() / "table1" / "table1_stats.json").string()));
   ASSERT_EQ(stats.size(), 8u);
   for (const auto& row : stats) {
     const std::string against = row.at("vs baseline in e: method only / baseline only, p");
     EXPECT_EQ(against == "-", row.at("method") == "baseline") << row.dump();
+    EXPECT_EQ(row.at("vs symaug in e: method only / symaug only, p") == "-",
+              row.at("method") == "symaug")
+        << row.dump();
     EXPECT_NE(row.at("e vs g_r: e only / g_r only, McNemar p").get<std::string>().find("p = "),
               std::string::npos);
     EXPECT_EQ(row.at("twins: outcomes agree").get<std::string>().substr(
