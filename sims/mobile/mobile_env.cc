@@ -190,6 +190,7 @@ StepResult MobileEnv::step(const double* action) {
     for (int i = 0; i < kRobotJoints; ++i) data_->qfrc_applied[i] = data_->qfrc_bias[i];
     mj_step2(m, data_);
     check_state("physics", k);
+    after_physics_substep();
   }
   ++steps_;
   refresh();

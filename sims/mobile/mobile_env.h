@@ -122,6 +122,9 @@ class MobileEnv : public Env {
   virtual void extra_obs(double* out) const = 0;  // (extra_obs_names().size())
   // After each control step: update timers in task_state_, return the success test.
   virtual bool update_success() = 0;
+  // After each physics substep (data_'s contacts are that substep's): for tasks that watch
+  // events too brief for a control step to see, e.g. a touch. The default does nothing.
+  virtual void after_physics_substep() {}
   virtual double reward() const { return success_ ? 1.0 : 0.0; }
 
   // Helpers for tasks: pose of world point / rotation in the base frame.

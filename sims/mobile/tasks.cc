@@ -379,6 +379,20 @@ class CanInBowlEnv : public MobileEnv {
     can_ = mj_name2id(model_.get(), mjOBJ_BODY, "can");
     can_q_ = model_->jnt_qposadr[mj_name2id(model_.get(), mjOBJ_JOINT, "can")];
     can_v_ = model_->jnt_dofadr[mj_name2id(model_.get(), mjOBJ_JOINT, "can")];
+    // Which part of the robot each body is, for the first touch's diagnostics.
+    const mjModel* m = model_.get();
+    body_part_.assign(size_t(m->nbody), -1);
+    body_side_.assign(size_t(m->nbody), -1);
+    for (int side = 0; side < 2; ++side) {
+      const std::string p = side == 0 ? "l_" : "r_";
+      auto mark = [&](const std::string& name, int part) {
+        const int b = mj_name2id(m, mjOBJ_BODY, (p + name).c_str());
+        if (b < 0) throw std::logic_error("can_in_bowl: no robot body '" + p + name + "'");
+        body_part_[size_t(b)] = part, body_side_[size_t(b)] = side;
+      };
+      mark("fa", 0), mark("fb", 0), mark("hand", 1);
+      for (int k = 1; k <= 7; ++k) mark("link" + std::to_string(k), 1 + k);
+    }
   }
   std::vector<std::string> extra_obs_names() const override {
     std::vector<std::string> n = pose_names("can", true), b = pose_names("bowl", false);
@@ -394,9 +408,11 @@ class CanInBowlEnv : public MobileEnv {
     return p;
   }
   // [table x, y, bowl x, y, seconds the can has rested in the bowl, released; can radius,
-  //  half height, mass; the can's initial x, y (for diagnostics())]
+  //  half height, mass; the can's initial x, y; the time the can first tipped over (-1 while
+  //  it has not); the first touch: its time (-1 while none), part, arm, and the touching arm's
+  //  tool centre point then (diagnostics())]
   eq::SignedPerm task_state_reflection() const override {
-    eq::SignedPerm p = eq::SignedPerm::identity(10);
+    eq::SignedPerm p = eq::SignedPerm::identity(kTaskState);
     p.sign[1] = p.sign[3] = p.sign[9] = -1;
     return p;
   }
@@ -418,6 +434,8 @@ class CanInBowlEnv : public MobileEnv {
     q[2] = kTableTop + task_state_[6] + 5e-4;
     yaw_quat(uniform(rng, -0.4, 0.4), q + 3);
     task_state_[8] = q[0], task_state_[9] = q[1];
+    std::fill(task_state_.begin() + 10, task_state_.begin() + 14, -1.0);
+    std::fill(task_state_.begin() + 14, task_state_.end(), 0.0);
   }
   void apply_task_state() override {
     set_body_pose(model_.get(), table_, task_state_[0], task_state_[1], kTableTop, 0);
@@ -444,7 +462,11 @@ class CanInBowlEnv : public MobileEnv {
     to_base(b, out + 9);
     out[12] = task_state_[5], out[13] = task_state_[6];
   }
+  void after_physics_substep() override {
+    if (task_state_[11] < 0) record_first_touch();
+  }
   bool update_success() override {
+    if (task_state_[10] < 0 && can_tilt_deg() > kTipped) task_state_[10] = data_->time;
     const bool ok = can_set_in_bowl() && nearest_hand() >= 0.07;
     double& rest = task_state_[4];
     rest = ok ? rest + control_dt() : 0.0;
@@ -463,20 +485,65 @@ class CanInBowlEnv : public MobileEnv {
     return bottom > kLifted ? 0.25 : 0.0;
   }
   // Where an episode that never lifted the can stopped: tipped over (tilt near 90 degrees),
-  // pushed away, or left standing with the hands beside it.
+  // pushed away, or left standing with the hands beside it; and what the episode drew, and when
+  // and how the robot first touched the can, to ask which episodes fail and why.
   std::vector<std::string> diagnostic_names() const override {
-    return {"can_tilt_deg", "can_moved_m", "hand_can_m"};
+    return {"can_tilt_deg",        "can_moved_m",    "hand_can_m",     "can_radius_m",
+            "can_half_height_m",   "can_mass_kg",    "tipped_at_s",    "touched_at_s",
+            "touch_part",          "touch_near_arm", "touch_tcp_dz_m", "touch_tcp_dxy_m",
+            "touch_tcp_speed_mps", "touch_grip_open"};
   }
   // The can axis' angle from the vertical, its centre's horizontal distance from where the
-  // episode started it, the nearest tool centre point's distance from its centre.
+  // episode started it, the nearest tool centre point's distance from its centre; the can's
+  // radius, half height and mass; the time its tilt first passed kTipped (-1 if it never did);
+  // the time of the first physics substep with the robot touching the can (-1 if none had),
+  // the part that touched it (0 a finger, 1 the palm, 1 + k arm link k; -1 none), whether it
+  // was of the arm on the can's side of the robot (1; 0 the other arm; -1 none), and that
+  // arm's tool centre point then: its height above the can's centre, its horizontal distance
+  // from it and its speed, and how far its gripper was open (0 closed, 1 fully open; all 0 if
+  // never touched).
   void diagnostics(double* out) const override {
     const double* c = data_->xpos + 3 * can_;
-    out[0] = std::acos(std::clamp(data_->xmat[9 * can_ + 8], -1.0, 1.0)) * 180.0 / M_PI;
+    out[0] = can_tilt_deg();
     out[1] = std::hypot(c[0] - task_state_[8], c[1] - task_state_[9]);
     out[2] = nearest_hand();
+    std::copy(task_state_.begin() + 5, task_state_.begin() + 8, out + 3);
+    std::copy(task_state_.begin() + 10, task_state_.end(), out + 6);
   }
 
  private:
+  static constexpr int kTaskState = 18;
+  void record_first_touch() {
+    const mjModel* m = model_.get();
+    for (int i = 0; i < data_->ncon; ++i) {
+      const int b1 = m->geom_bodyid[data_->contact[i].geom1];
+      const int b2 = m->geom_bodyid[data_->contact[i].geom2];
+      const int robot = b1 == can_ ? b2 : b2 == can_ ? b1 : -1;
+      if (robot < 0 || body_part_[size_t(robot)] < 0) continue;
+      double c[3];
+      to_base(data_->xpos + 3 * can_, c);
+      const int can_side = c[1] >= 0 ? 0 : 1;  // the left arm (0) is on the base's +y side
+      const int arm = body_side_[size_t(robot)];
+      double p[3], r[9], v[6];
+      tcp_world(arm, p, r);
+      mj_objectVelocity(m, data_, mjOBJ_SITE, mj_name2id(m, mjOBJ_SITE, tcp_site_name(arm)), v,
+                        0);  // [angular, linear], world-aligned
+      const double* w = data_->xpos + 3 * can_;
+      task_state_[11] = data_->time;
+      task_state_[12] = body_part_[size_t(robot)];
+      task_state_[13] = arm == can_side ? 1 : 0;
+      task_state_[14] = p[2] - w[2];
+      task_state_[15] = std::hypot(p[0] - w[0], p[1] - w[1]);
+      task_state_[16] = std::hypot(v[3], v[4], v[5]);
+      const double* f = data_->qpos + kFingerStart[arm];
+      task_state_[17] = 0.5 * (f[0] + f[1]) / kFingerMax;
+      return;
+    }
+  }
+  static constexpr double kTipped = 45.0;  // degrees from the vertical
+  double can_tilt_deg() const {
+    return std::acos(std::clamp(data_->xmat[9 * can_ + 8], -1.0, 1.0)) * 180.0 / M_PI;
+  }
   // The nearest tool centre point's distance from the can's centre (m).
   double nearest_hand() const {
     const double* c = data_->xpos + 3 * can_;
@@ -504,6 +571,7 @@ class CanInBowlEnv : public MobileEnv {
   }
 
   int table_ = -1, bowl_ = -1, can_ = -1, can_q_ = -1, can_v_ = -1;
+  std::vector<int> body_part_, body_side_;  // per body: touch_part and arm (0 left), or -1
 };
 
 // ---------------------------------------------------------------------------------------------

@@ -354,7 +354,11 @@ TEST(MobileEnv, CanInBowlDiagnosticsSayWhereTheCanIs) {
   auto env = make_env("can_in_bowl");
   auto twin = make_env("can_in_bowl");
   const std::vector<std::string> names = env->diagnostic_names();
-  ASSERT_EQ(names, (std::vector<std::string>{"can_tilt_deg", "can_moved_m", "hand_can_m"}));
+  ASSERT_EQ(names,
+            (std::vector<std::string>{
+                "can_tilt_deg", "can_moved_m", "hand_can_m", "can_radius_m", "can_half_height_m",
+                "can_mass_kg", "tipped_at_s", "touched_at_s", "touch_part", "touch_near_arm",
+                "touch_tcp_dz_m", "touch_tcp_dxy_m", "touch_tcp_speed_mps", "touch_grip_open"}));
   std::vector<double> d(names.size()), dg(names.size());
   env->reset(3, MirrorSide::kE);
   twin->reset(3, MirrorSide::kGr);
@@ -363,7 +367,25 @@ TEST(MobileEnv, CanInBowlDiagnosticsSayWhereTheCanIs) {
   EXPECT_LT(d[0], 1.0);
   EXPECT_LT(d[1], 1e-3);
   EXPECT_GT(d[2], 0.1) << "the hands start away from the can";
+  using S = mobile::CanBowlSpec;
+  EXPECT_GE(d[3], S::can_radius_lo);
+  EXPECT_LE(d[3], S::can_radius_hi);
+  EXPECT_GE(d[4], S::can_half_height_lo);
+  EXPECT_LE(d[4], S::can_half_height_hi);
+  EXPECT_GE(d[5], S::can_mass_lo);
+  EXPECT_LE(d[5], S::can_mass_hi);
+  EXPECT_EQ(d[6], -1.0) << "not tipped";
+  for (int k : {7, 8, 9}) EXPECT_EQ(d[k], -1.0) << "not touched: " << names[k];
+  for (int k : {10, 11, 12, 13}) EXPECT_EQ(d[k], 0.0) << names[k];
   for (size_t k = 0; k < d.size(); ++k) EXPECT_NEAR(d[k], dg[k], 1e-9) << names[k];
+  {  // another seed draws another can
+    auto other = make_env("can_in_bowl");
+    other->reset(4, MirrorSide::kE);
+    std::vector<double> d4(names.size());
+    other->diagnostics(d4.data());
+    EXPECT_NE(d4[3], d[3]);
+    EXPECT_NE(d4[5], d[5]);
+  }
   auto x = make_expert(*env);
   x->reset(*env, 3);
   std::vector<double> a(env->act_dim());
@@ -377,11 +399,60 @@ TEST(MobileEnv, CanInBowlDiagnosticsSayWhereTheCanIs) {
   EXPECT_LT(d[0], 25.0) << "set upright in the bowl";
   EXPECT_GT(d[1], 0.15) << "carried from its start (0.3 m from the bowl's side) into the bowl";
   EXPECT_GT(d[2], 0.07) << "released: the success test keeps the hands 7 cm away";
+  EXPECT_EQ(d[6], -1.0) << "the expert never tips the can";
+  EXPECT_GT(d[7], 0.0) << "touched";
+  EXPECT_LE(d[8], 1.0) << "first by the gripper (a finger or the palm), not an arm link";
+  EXPECT_EQ(d[9], 1.0) << "of the arm on the can's side";
+  EXPECT_LT(std::hypot(d[10], d[11]), 0.1) << "its tool centre point at the can";
+  EXPECT_GT(d[12], 0.0) << "moving";
+  EXPECT_LT(d[12], 1.0);
+  EXPECT_GT(d[13], 0.5) << "the gripper open";
+  EXPECT_LE(d[13], 1.01) << "at most the finger travel (its limit is soft)";
+  std::printf(
+      "[ touch ] expert, can_in_bowl seed 3: at %.2f s, part %g, tool centre %.1f cm "
+      "above the can's centre, %.1f cm from its axis, at %.3f m/s, gripper %.2f open\n",
+      d[7], d[8], 100 * d[10], 100 * d[11], d[12], d[13]);
+  {  // the mirror twin's expert: the same touch by its other arm
+    auto xg = make_expert(*twin);
+    twin->reset(3, MirrorSide::kGr);
+    xg->reset(*twin, 3);
+    std::vector<double> ag(twin->act_dim());
+    do {
+      xg->act(*twin, ag.data());
+      r = twin->step(ag.data());
+    } while (!r.done);
+    twin->diagnostics(dg.data());
+    EXPECT_EQ(dg[8], d[8]);
+    EXPECT_EQ(dg[9], 1.0);
+    EXPECT_NEAR(dg[7], d[7], 0.05);
+    EXPECT_NEAR(dg[10], d[10], 0.01);
+    EXPECT_NEAR(dg[11], d[11], 0.01);
+  }
+  // Tipped over: the diagnostics say when (after the first step that saw it), and where the
+  // nearest hand was then; the mirror twin says the same.
   env->reset(4, MirrorSide::kE);
+  twin->reset(4, MirrorSide::kGr);
   lay_can_on_its_side(*env);
+  lay_can_on_its_side(*twin);
   env->diagnostics(d.data());
   EXPECT_NEAR(d[0], 90.0, 1e-6);
   EXPECT_LT(d[1], 1e-3) << "tipped where it stood";
+  EXPECT_EQ(d[6], -1.0) << "no step has seen it yet";
+  auto xe = make_expert(*env), xg = make_expert(*twin);
+  xe->reset(*env, 4);
+  xg->reset(*twin, 4);
+  std::vector<double> ag(twin->act_dim());
+  xe->act(*env, a.data());
+  xg->act(*twin, ag.data());
+  env->step(a.data());
+  twin->step(ag.data());
+  env->diagnostics(d.data());
+  twin->diagnostics(dg.data());
+  const auto* me = dynamic_cast<const mobile::MobileEnv*>(env.get());
+  EXPECT_GT(d[6], 0.0);
+  EXPECT_NEAR(d[6], me->data()->time, 1e-12) << "the first step's end";
+  EXPECT_EQ(d[7], -1.0) << "no hand has touched it";
+  for (size_t k = 3; k < d.size(); ++k) EXPECT_NEAR(d[k], dg[k], 1e-6) << names[k];
 }
 
 // The experts on the varied starts: at least 95 % success in e over the first seeds
