@@ -428,8 +428,8 @@ TEST(MobileEnv, CanInBowlDiagnosticsSayWhereTheCanIs) {
     EXPECT_NEAR(dg[10], d[10], 0.01);
     EXPECT_NEAR(dg[11], d[11], 0.01);
   }
-  // Tipped over: the diagnostics say when (after the first step that saw it), and where the
-  // nearest hand was then; the mirror twin says the same.
+  // Tipped over: the diagnostics say when (the end of the first step that saw it) and that no
+  // hand touched it; the mirror twin says the same.
   env->reset(4, MirrorSide::kE);
   twin->reset(4, MirrorSide::kGr);
   lay_can_on_its_side(*env);
