@@ -142,7 +142,7 @@ void MobileEnv::refresh() {
     to_base(p, o);
     rot_to_base(r, rb);
     rot_to_6d(rb, o + 3);
-    o[9] = 0.5 * (data_->qpos[kFingerStart[h]] + data_->qpos[kFingerStart[h] + 1]) / kFingerMax;
+    o[9] = grip_opening(h);
   }
   extra_obs(obs_.data() + 2 * kHandObs);
 }
@@ -204,6 +204,10 @@ StepResult MobileEnv::step(const double* action) {
 
 void MobileEnv::raw_physics_steps(int n) {
   for (int k = 0; k < n; ++k) mj_step(model_.get(), data_);
+}
+
+double MobileEnv::grip_opening(int hand) const {
+  return 0.5 * (data_->qpos[kFingerStart[hand]] + data_->qpos[kFingerStart[hand] + 1]) / kFingerMax;
 }
 
 void MobileEnv::tcp_world(int hand, double* pos, double* rot) const {

@@ -90,6 +90,8 @@ class MobileEnv : public Env {
   void raw_physics_steps(int n);
   // Tool-centre pose of a hand in the world frame from the current data.
   void tcp_world(int hand, double* pos, double* rot) const;
+  // How far a hand's gripper is open from the current data: 0 closed, 1 fully open.
+  double grip_opening(int hand) const;
 
  protected:
   MobileEnv(std::string task, std::string variant, int max_steps);

@@ -535,8 +535,7 @@ class CanInBowlEnv : public MobileEnv {
       task_state_[14] = p[2] - w[2];
       task_state_[15] = std::hypot(p[0] - w[0], p[1] - w[1]);
       task_state_[16] = std::hypot(v[3], v[4], v[5]);
-      const double* f = data_->qpos + kFingerStart[arm];
-      task_state_[17] = 0.5 * (f[0] + f[1]) / kFingerMax;
+      task_state_[17] = grip_opening(arm);
       return;
     }
   }
